@@ -162,3 +162,14 @@ def test_bad_task_weights_rejected():
         env.set_task_weights(["one", "two"], [1.0, -1.0])
     with pytest.raises(KeyError, match="unknown task 'nope'"):
         env.set_task_weights(["nope"])
+
+
+def test_collapsed_sketches_have_one_symbol_per_task():
+    env = make(n=1, tasks=["three"], collapse_sketches=True, max_subtask_steps=100)
+    env.reset(seed=0)
+    assert env.symbol_names == ("one", "two", "three")
+    assert env.symbols()[0] == 2
+    for _ in range(3):
+        env.step(np.array([0]))
+    r = env.step(np.array([STOP]))
+    assert r.terminated[0] and r.reward[0] == 1.0

@@ -54,12 +54,13 @@ def make_sketch_env(
     world_file: str | None = None,
     max_steps: int = MAX_STEPS,
     max_subtask_steps: int = MAX_SUBTASK_STEPS,
+    collapse_sketches: bool = False,
     **world_kwargs: Any,
 ) -> SketchVecEnv:
     """The native batched sketch env (what samplers use)."""
     return SketchVecEnv(
         make_world(world, num_envs, world_file, **world_kwargs), tasks,
-        max_steps=max_steps, max_subtask_steps=max_subtask_steps,
+        max_steps=max_steps, max_subtask_steps=max_subtask_steps, collapse_sketches=collapse_sketches,
     )
 
 

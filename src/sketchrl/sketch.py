@@ -139,7 +139,10 @@ class SketchVecEnv:
         weights: Sequence[float] | None = None,
         max_steps: int = MAX_STEPS,
         max_subtask_steps: int = MAX_SUBTASK_STEPS,
+        collapse_sketches: bool = False,
     ):
+        """``collapse_sketches``: every task's sketch becomes one symbol, the task
+        itself (the independent baseline: one policy per task)."""
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
         if max_subtask_steps < 1:
@@ -150,8 +153,15 @@ class SketchVecEnv:
         self.max_steps = int(max_steps)
         self.max_subtask_steps = int(max_subtask_steps)
         self.num_tasks = len(self.spec.tasks)
-        self.num_symbols = len(self.spec.symbols)
-        self.sketch_table, self.sketch_lengths = self.spec.sketch_table()
+        self.collapse_sketches = collapse_sketches
+        if collapse_sketches:
+            self.symbol_names = self.spec.task_names
+            self.sketch_table = np.arange(self.num_tasks, dtype=np.int32)[:, None]
+            self.sketch_lengths = np.ones(self.num_tasks, np.int32)
+        else:
+            self.symbol_names = self.spec.symbols
+            self.sketch_table, self.sketch_lengths = self.spec.sketch_table()
+        self.num_symbols = len(self.symbol_names)
         self.stop_action = len(world.action_names)
         self.num_actions = self.stop_action + 1
 
@@ -285,7 +295,8 @@ class SketchVecEnv:
         """The sketch of copy ``i`` with its current step marked."""
         task = self.spec.tasks[int(self.task[i])]
         parts = []
-        for k, symbol in enumerate(task.sketch):
+        sketch = (task.name,) if self.collapse_sketches else task.sketch
+        for k, symbol in enumerate(sketch):
             if k < self.pointer[i]:
                 parts.append(f"[x] {symbol}")
             elif k == self.pointer[i]:

@@ -100,7 +100,7 @@ def test_own_stop_at_cap_is_not_flagged_forced():
 def test_truncation_at_max_steps_is_not_termination():
     env = make(tasks=["three"], max_steps=100, max_subtask_steps=1000)
     env.reset(seed=0)
-    for k in range(99):
+    for _ in range(99):
         r = env.step(np.array([1]))
         assert not r.truncated[0] and not r.terminated[0]
     r = env.step(np.array([1]))

@@ -43,6 +43,8 @@ class World(ABC):
     feature_size: int
     feature_low: float = -np.inf
     feature_high: float = np.inf
+    #: upper bound on the nonzero features of one copy (0: no sparse features)
+    max_active: int = 0
 
     def __init__(self, spec: WorldSpec, num_envs: int):
         if num_envs < 1:
@@ -71,6 +73,16 @@ class World(ABC):
     @abstractmethod
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
         """Write features of copies ``rows`` (all when None) into ``out`` (len(rows), F)."""
+
+    def write_active(self, indices: np.ndarray, values: np.ndarray, counts: np.ndarray,
+                     rows: np.ndarray | None = None) -> None:
+        """Sparse features of copies ``rows`` (all when None).
+
+        For row j: ``indices[j, :counts[j]]`` (int32, increasing) and
+        ``values[j, :counts[j]]`` (float32) are the nonzero features; the rest is
+        padding (index 0, value 0). ``indices``/``values`` are (M, max_active).
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no sparse features")
 
     # --- spaces ---------------------------------------------------------
     def control_space(self) -> gym.Space:

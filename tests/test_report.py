@@ -18,13 +18,13 @@ MAZE_TASKS = ["room 1", "room 2"]
 
 
 def write_run(root: Path, name: str, world: str, agent: str, final: dict[str, float | None],
-              rounds: int = 4, critic: str = "state_task", curriculum: str = "length_weight",
+              rounds: int = 4, critic: str = "state+task", curriculum: str = "length+weight",
               evaluation: dict | None = None) -> Path:
     """A run folder whose task rewards rise linearly to ``final`` over ``rounds`` rows."""
     path = root / name
     path.mkdir(parents=True)
     config = {"world": world, "agent": agent, "seed": 0, "critic": critic,
-              "curriculum": curriculum, "max_episodes": 3_000_000}
+              "curriculum": curriculum, "episodes": 3_000_000}
     (path / "config.json").write_text(json.dumps(config))
     lines = []
     for k in range(1, rounds + 1):
@@ -101,9 +101,9 @@ def test_ablation_groups_keep_the_other_setting_at_the_papers_value(runs):
 
 
 def test_reference_lookup_follows_the_variant():
-    assert reference_mean("craft", "modular", "state_task", "length_weight") == 0.89
-    assert reference_mean("craft", "modular", "task", "length_weight") == 0.72
-    assert reference_mean("craft", "modular", "state_task", "weight") == 0.68
+    assert reference_mean("craft", "modular", "state+task", "length+weight") == 0.89
+    assert reference_mean("craft", "modular", "task", "length+weight") == 0.72
+    assert reference_mean("craft", "modular", "state+task", "weight") == 0.68
     assert reference_mean("craft", "modular", "none", "none") is None
     assert reference_mean("maze", "independent") == 0.31
     assert reference_mean("maze", "joint", "none") is None

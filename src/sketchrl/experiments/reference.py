@@ -46,7 +46,7 @@ CRAFT_MODULAR_PER_TASK: Mapping[str, float] = {
 
 #: Figure 5a, craft, modular agent: critic variant -> mean reward (paper's order)
 CRITIC_ABLATION: Mapping[str, float] = {
-    "state_task": 0.89,
+    "state+task": 0.89,
     "state": 0.79,
     "task": 0.72,
     "none": 0.41,
@@ -54,7 +54,7 @@ CRITIC_ABLATION: Mapping[str, float] = {
 
 #: Figure 5b, craft, modular agent: curriculum variant -> mean reward (paper's order)
 CURRICULUM_ABLATION: Mapping[str, float] = {
-    "length_weight": 0.89,
+    "length+weight": 0.89,
     "length": 0.81,
     "weight": 0.68,
     "none": 0.51,
@@ -78,11 +78,11 @@ LABELS: Mapping[str, str] = {
     "independent": "Independent",
     "option_critic": "Option-critic",
     "q_automaton": "Q automaton",
-    "state_task": "state + task",
+    "state+task": "state + task",
     "state": "state only",
     "task": "task only",
     "none": "none",
-    "length_weight": "length + weight",
+    "length+weight": "length + weight",
     "length": "length only",
     "weight": "weight only",
 }
@@ -100,16 +100,16 @@ def reference_mean(world: str, agent: str, critic: str | None = None, curriculum
     ablation numbers; other combinations have no reference.
     """
     if world == "craft" and agent == "modular":
-        critic_ref = CRITIC_ABLATION.get(critic) if critic not in (None, "state_task") else None
-        curr_ref = CURRICULUM_ABLATION.get(curriculum) if curriculum not in (None, "length_weight") else None
+        critic_ref = CRITIC_ABLATION.get(critic) if critic not in (None, "state+task") else None
+        curr_ref = CURRICULUM_ABLATION.get(curriculum) if curriculum not in (None, "length+weight") else None
         if critic_ref is not None and curr_ref is not None:
             return None  # both changed: the paper ran no such combination
         if critic_ref is not None:
             return critic_ref
         if curr_ref is not None:
             return curr_ref
-        if critic not in (None, "state_task") or curriculum not in (None, "length_weight"):
+        if critic not in (None, "state+task") or curriculum not in (None, "length+weight"):
             return None  # a variant name the paper does not have
-    elif critic not in (None, "state_task") or curriculum not in (None, "length_weight"):
+    elif critic not in (None, "state+task") or curriculum not in (None, "length+weight"):
         return None
     return MEAN_REWARD.get(world, {}).get(agent)

@@ -22,8 +22,8 @@ METRICS_FILE = "metrics.jsonl"
 EVAL_FILE = "eval.json"
 
 #: config values a run takes when its config does not name them
-DEFAULT_CRITIC = "state_task"
-DEFAULT_CURRICULUM = "length_weight"
+DEFAULT_CRITIC = "state+task"
+DEFAULT_CURRICULUM = "length+weight"
 
 
 class RunFolderError(ValueError):

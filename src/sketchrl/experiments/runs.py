@@ -1,8 +1,8 @@
 """Reading finished (or unfinished) run folders for analysis.
 
-A run folder holds ``config.json`` (the run's hyperparameters), ``metrics.jsonl``
-(one JSON row per curriculum round) and optionally ``eval.json`` (written by
-``sketchrl eval``). Analysis reads only these files; it never imports the
+A run folder (format: :mod:`sketchrl.training.runs`) holds ``config.json``,
+``metrics.jsonl`` (one JSON row per curriculum round) and optionally
+``eval.json`` (written by ``sketchrl eval``). Analysis reads only these files; it never imports the
 trainer or loads checkpoints.
 """
 
@@ -17,9 +17,11 @@ from typing import Any
 
 import numpy as np
 
-CONFIG_FILE = "config.json"
-METRICS_FILE = "metrics.jsonl"
-EVAL_FILE = "eval.json"
+from sketchrl.training import runs as run_files
+
+CONFIG_FILE = run_files.CONFIG
+METRICS_FILE = run_files.METRICS
+EVAL_FILE = run_files.EVAL
 
 #: config values a run takes when its config does not name them
 DEFAULT_CRITIC = "state+task"

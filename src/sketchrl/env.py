@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from sketchrl.sketch import MAX_STEPS, MAX_SUBTASK_STEPS, SketchVecEnv
-from sketchrl.spec import WorldSpec, load_world_spec
+from sketchrl.spec import WorldFileError, WorldSpec, load_world_spec
 from sketchrl.worlds.base import World
 
 #: world name -> "module:Class"; imported on first use (cliff needs MuJoCo)
@@ -52,16 +52,32 @@ def make_sketch_env(
     num_envs: int = 1,
     tasks: Sequence[str] | None = None,
     world_file: str | None = None,
-    max_steps: int = MAX_STEPS,
-    max_subtask_steps: int = MAX_SUBTASK_STEPS,
+    max_steps: int | None = None,
+    max_subtask_steps: int | None = None,
     collapse_sketches: bool = False,
     **world_kwargs: Any,
 ) -> SketchVecEnv:
-    """The native batched sketch env (what samplers use)."""
+    """The native batched sketch env (what samplers use).
+
+    Caps left None come from the world file's ``[world] max_steps`` /
+    ``max_subtask_steps`` when it sets them, else 100 / 15 (the grid worlds').
+    """
+    w = make_world(world, num_envs, world_file, **world_kwargs)
     return SketchVecEnv(
-        make_world(world, num_envs, world_file, **world_kwargs), tasks,
-        max_steps=max_steps, max_subtask_steps=max_subtask_steps, collapse_sketches=collapse_sketches,
+        w, tasks,
+        max_steps=_cap(w.spec, "max_steps", max_steps, MAX_STEPS),
+        max_subtask_steps=_cap(w.spec, "max_subtask_steps", max_subtask_steps, MAX_SUBTASK_STEPS),
+        collapse_sketches=collapse_sketches,
     )
+
+
+def _cap(spec: WorldSpec, key: str, given: int | None, default: int) -> int:
+    if given is not None:
+        return given
+    value = spec.raw["world"].get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise WorldFileError(spec.path, f"world.{key}", f"expected an integer >= 1, got {value!r}")
+    return value
 
 
 def _spaces(core: SketchVecEnv) -> tuple[gym.spaces.Dict, gym.Space]:
@@ -93,8 +109,8 @@ class SketchEnv(gym.Env):
         task: str | None = None,
         render_mode: str | None = None,
         world_file: str | None = None,
-        max_steps: int = MAX_STEPS,
-        max_subtask_steps: int = MAX_SUBTASK_STEPS,
+        max_steps: int | None = None,
+        max_subtask_steps: int | None = None,
         **world_kwargs: Any,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -179,8 +195,8 @@ class SketchVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         world_file: str | None = None,
         copy: bool = True,
-        max_steps: int = MAX_STEPS,
-        max_subtask_steps: int = MAX_SUBTASK_STEPS,
+        max_steps: int | None = None,
+        max_subtask_steps: int | None = None,
         **world_kwargs: Any,
     ):
         if task is not None and tasks is not None:

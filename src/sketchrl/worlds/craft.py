@@ -1,0 +1,174 @@
+"""The crafting world (SPEC section 3): N copies stepped together by numba kernels.
+
+State, one row per copy: ``grid`` int8 (N, W, H) indexed ``[x, y]`` holding
+kind slots (0 = empty; the outer ring is the border kind), agent position
+``px``, ``py``, ``facing`` (0 DOWN = y - 1, 1 UP = y + 1, 2 LEFT = x - 1,
+3 RIGHT = x + 1) and ``inventory`` int32 (N, S) of counts per slot.
+
+Actions: DOWN, UP, LEFT, RIGHT, USE. A move always turns the agent and moves
+it only into an empty cell. USE acts on the faced cell: a primitive is picked
+up; at a station every recipe of that station whose inputs are held at the
+moment of USE is applied once, in file order (if recipes of one station share
+an input, the earlier one gets it); facing a kind a held tool clears empties
+the cell (and uses the tool up if it is consumed); anything else does nothing.
+Everything - kinds, recipes, tools, generation - comes from the world file
+(``craft.toml``), read by :mod:`sketchrl.worlds.craft_tables`.
+
+Features: 1076 floats for the built-in file; the exact layout (windows
+centred on the agent: cell (2, 2) of the 5 x 5 window, (12, 12) of the 25 x 25
+one) is documented in :mod:`sketchrl.worlds.craft_kernels`. The last slot is a
+constant 1.0 (the old code wrote 0 there).
+
+Repeated :meth:`CraftWorld.write_features` calls into the same array with
+``rows=None`` clear only the entries written last time (the row is sparse), so
+the caller must not write nonzeros into that array in between, or must call
+:meth:`CraftWorld.forget_feature_buffer` first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sketchrl.spec import WorldSpec
+from sketchrl.worlds import craft_kernels as K
+from sketchrl.worlds.base import World
+from sketchrl.worlds.craft_tables import ACTION_NAMES, MOVES, CraftTables, load_craft_tables
+
+ARROWS = ("v", "^", "<", ">")
+
+
+class CraftWorld(World):
+    """``num_envs`` copies of the crafting world."""
+
+    name = "craft"
+    action_names = ACTION_NAMES
+    feature_low = 0.0
+
+    def __init__(self, spec: WorldSpec, num_envs: int):
+        super().__init__(spec, num_envs)
+        self.tables: CraftTables = load_craft_tables(spec)
+        t = self.tables
+        n, s = self.num_envs, t.num_slots
+        self.num_slots = s
+        self.feature_size = K.feature_size(s)
+        self.max_active = K.max_active(s, t.width, t.height)
+        self._k = t.kernel_arrays()
+        self.grid = np.zeros((n, t.width, t.height), np.int8)
+        self.px = np.zeros(n, np.int32)
+        self.py = np.zeros(n, np.int32)
+        self.facing = np.zeros(n, np.int32)
+        self.inventory = np.zeros((n, s), np.int32)
+        self._reward = np.zeros(n, np.float32)
+        self._terminated = np.zeros(n, bool)
+        self._goal = np.zeros(n, bool)
+        self._all_rows = np.arange(n, dtype=np.int64)
+        self._bmask = K.border_masks(t.width, t.height, t.border)
+        self._pooled = np.zeros((n, K.NB * K.NB), np.int64)
+        # nonzero entries written into the tracked dense buffer, per copy
+        self._written = np.zeros((n, self.max_active), np.int32)
+        self._values = np.zeros((n, self.max_active), np.float32)
+        self._nwritten = np.zeros(n, np.int32)
+        # scratch for writes into other buffers
+        self._scratch_idx = np.zeros((n, self.max_active), np.int32)
+        self._scratch_val = np.zeros((n, self.max_active), np.float32)
+        self._scratch_n = np.zeros(n, np.int32)
+        self._tracked: np.ndarray | None = None
+        self.feature_high = float("inf")
+
+    # --- simulation -----------------------------------------------------
+    def reset(self, mask: np.ndarray, tasks: np.ndarray, states: np.ndarray) -> None:
+        k = self._k
+        K.reset_kernel(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
+                       self.tables.task_treasure, k["treasure_surround"], k["place_kind"], k["place_count"],
+                       self.tables.border, self.tables.start_facing)
+
+    def step(self, actions: np.ndarray, acting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, np.ndarray) or actions.dtype.kind not in "iu":
+            actions = np.asarray(actions)
+            if actions.dtype.kind not in "iu":
+                raise ValueError(f"craft actions must be integers, got dtype {actions.dtype}")
+        if actions.shape != (self.num_envs,) or acting.shape != (self.num_envs,):
+            raise ValueError(f"expected actions and acting of shape ({self.num_envs},), "
+                             f"got {actions.shape} and {acting.shape}")
+        k = self._k
+        bad = K.step_kernel(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
+                            k["is_primitive"], k["station_recipes"], k["station_nrec"], k["rec_output"],
+                            k["rec_nin"], k["rec_in_kind"], k["rec_in_count"], k["clear_tools"],
+                            k["tool_consumed"])
+        if bad:
+            wrong = actions[acting & ((actions < 0) | (actions >= len(ACTION_NAMES)))]
+            names = ", ".join(f"{i}={a}" for i, a in enumerate(ACTION_NAMES))
+            raise ValueError(f"craft action {int(wrong[0])} out of range [0, {len(ACTION_NAMES) - 1}] ({names}); "
+                             f"{bad} copies had an invalid action")
+        return self._reward, self._terminated
+
+    def goal_reached(self, tasks: np.ndarray) -> np.ndarray:
+        K.goal_kernel(tasks, self.inventory, self.tables.task_goal, self._goal)
+        return self._goal
+
+    # --- features ---------------------------------------------------------
+    def _rows(self, rows: np.ndarray | None, out_rows: int, what: str) -> np.ndarray:
+        if rows is None:
+            rows = self._all_rows
+        else:
+            rows = np.asarray(rows)
+            if rows.ndim != 1 or rows.dtype.kind not in "iu":
+                raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
+            if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+                raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
+        if out_rows != rows.shape[0]:
+            raise ValueError(f"{what} has {out_rows} rows for {rows.shape[0]} copies")
+        return rows
+
+    def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
+        if out.ndim != 2 or out.shape[1] != self.feature_size:
+            raise ValueError(f"out must have shape (rows, {self.feature_size}), got {out.shape}")
+        tracked = rows is None
+        rows = self._rows(rows, out.shape[0], "out")
+        if tracked:
+            incremental = out is self._tracked
+            self._tracked = out
+            K.dense_kernel(out, rows, incremental, self.grid, self.px, self.py, self.facing, self.inventory,
+                           self._bmask, self._pooled, self._written, self._values, self._nwritten)
+        else:
+            if out is self._tracked:
+                self._tracked = None
+            K.dense_kernel(out, rows, False, self.grid, self.px, self.py, self.facing, self.inventory,
+                           self._bmask, self._pooled, self._scratch_idx, self._scratch_val, self._scratch_n)
+
+    def forget_feature_buffer(self) -> None:
+        """The next :meth:`write_features` rewrites its buffer in full."""
+        self._tracked = None
+
+    def write_active(self, indices: np.ndarray, values: np.ndarray, counts: np.ndarray,
+                     rows: np.ndarray | None = None) -> None:
+        m = indices.shape[0]
+        if (indices.shape != (m, self.max_active) or values.shape != indices.shape or counts.shape != (m,)
+                or indices.dtype != np.int32 or values.dtype != np.float32 or counts.dtype != np.int32):
+            raise ValueError(
+                f"write_active needs indices int32 (M, {self.max_active}), values float32 of the same shape "
+                f"and counts int32 (M,); got {indices.dtype} {indices.shape}, {values.dtype} {values.shape}, "
+                f"{counts.dtype} {counts.shape}")
+        rows = self._rows(rows, m, "indices")
+        K.active_kernel(indices, values, counts, rows, self.grid, self.px, self.py, self.facing,
+                        self.inventory, self._bmask, self._pooled)
+
+    # --- helpers for solvers, tests and rendering -------------------------
+    def faced_cell(self, i: int) -> tuple[int, int]:
+        dx, dy = MOVES[int(self.facing[i])]
+        return int(self.px[i]) + dx, int(self.py[i]) + dy
+
+    def inventory_of(self, i: int) -> dict[str, int]:
+        """Non-zero inventory counts of copy ``i`` by kind name."""
+        return {self.tables.kind_names[k]: int(c) for k, c in enumerate(self.inventory[i]) if c}
+
+    # --- rendering ----------------------------------------------------------
+    def render_ansi(self, i: int) -> str:
+        from sketchrl.worlds.craft_render import craft_ansi
+
+        return craft_ansi(self, i)
+
+    def render_rgb(self, i: int) -> np.ndarray:
+        from sketchrl.worlds.craft_render import craft_rgb
+
+        return craft_rgb(self, i)

@@ -1,0 +1,284 @@
+"""Numba kernels of the crafting world: reset, step, goal test and features.
+
+Every kernel loops over copies with ``prange`` and writes into buffers the
+caller owns; none allocates per call. The tables they interpret come from
+:meth:`sketchrl.worlds.craft_tables.CraftTables.kernel_arrays`.
+
+Feature layout (``S`` = number of kind slots, 21 for the built-in file;
+``W`` x ``H`` grid indexed ``[x, y]``; the agent at ``(px, py)``):
+
+* ``[0, 25 S)``: the 5 x 5 window, cell ``(wx, wy)`` (``0 <= wx, wy < 5``) shows
+  grid cell ``(px - 2 + wx, py - 2 + wy)`` (so the agent is at the centre
+  ``(2, 2)``), one-hot at ``(wx * 5 + wy) * S + kind``; empty cells and cells
+  outside the grid are all zero;
+* ``[25 S, 50 S)``: the 25 x 25 window with the agent at its centre ``(12, 12)``,
+  max-pooled in 5 x 5 blocks: block ``(bx, by)`` covers window cells
+  ``5 bx .. 5 bx + 4`` by ``5 by .. 5 by + 4`` (grid ``x = px - 12 + wx``) and
+  sets ``25 S + (bx * 5 + by) * S + kind`` to 1 when any of its cells holds ``kind``;
+* ``[50 S, 51 S)``: inventory, raw counts per slot;
+* ``[51 S, 51 S + 4)``: facing one-hot (DOWN, UP, LEFT, RIGHT);
+* ``51 S + 4``: a constant 1.0 (the old code wrote 0 there).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from sketchrl import rng
+
+VIEW = 5  # small window side
+BIG = 25  # big window side
+POOL = 5  # pooling block side
+NB = BIG // POOL  # pooled blocks per side
+
+_DX = np.array([0, 0, -1, 1], np.int32)
+_DY = np.array([-1, 1, 0, 0], np.int32)
+
+# de Bruijn sequence for the index of the lowest set bit of a 64-bit mask
+_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
+_DEBRUIJN_TABLE = np.zeros(64, np.int32)
+for _k in range(64):
+    _DEBRUIJN_TABLE[(((1 << _k) * int(_DEBRUIJN)) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
+_S58 = np.uint64(58)
+_M63 = np.uint64(63)
+
+
+def feature_size(num_slots: int) -> int:
+    return 2 * VIEW * VIEW * num_slots + num_slots + 4 + 1
+
+
+def max_active(num_slots: int, width: int, height: int) -> int:
+    """Upper bound on nonzero features: window cells + pooled (block, kind) pairs + inventory + 2."""
+    pooled = min(NB * NB * (num_slots - 1), width * height)
+    return VIEW * VIEW + pooled + (num_slots - 1) + 2
+
+
+def border_masks(width: int, height: int, border: int) -> np.ndarray:
+    """(W, H, NB*NB) int64: the pooled kind bits the border ring sets, per agent position."""
+    out = np.zeros((width, height, NB * NB), np.int64)
+    ring = [(x, y) for x in range(width) for y in range(height)
+            if x in (0, width - 1) or y in (0, height - 1)]
+    half = BIG // 2
+    for px in range(width):
+        for py in range(height):
+            for x, y in ring:
+                wx, wy = x - px + half, y - py + half
+                if 0 <= wx < BIG and 0 <= wy < BIG:
+                    out[px, py, (wx // POOL) * NB + wy // POOL] |= np.int64(1) << np.int64(border)
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _random_free(states, i, g, width, height):
+    while True:
+        x = 1 + rng.next_int(states, i, width - 2)
+        y = 1 + rng.next_int(states, i, height - 2)
+        if g[x, y] == 0:
+            return x, y
+
+
+@nb.njit(cache=True, parallel=True)
+def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, treasure_surround,
+                 place_kind, place_count, border, start_facing):
+    n, width, height = grid.shape
+    for i in nb.prange(n):
+        if not mask[i]:
+            continue
+        g = grid[i]
+        for x in range(width):
+            for y in range(height):
+                if x == 0 or y == 0 or x == width - 1 or y == height - 1:
+                    g[x, y] = border
+                else:
+                    g[x, y] = 0
+        for k in range(inv.shape[1]):
+            inv[i, k] = 0
+        treasure = task_treasure[tasks[i]]
+        if treasure > 0:
+            tx = 1 + rng.next_int(states, i, width - 2)
+            ty = 1
+            g[tx, ty] = treasure
+            surround = treasure_surround[treasure]
+            for dx in range(-1, 2):
+                for dy in range(-1, 2):
+                    if g[tx + dx, ty + dy] == 0:
+                        g[tx + dx, ty + dy] = surround
+        for p in range(place_kind.shape[0]):
+            for _ in range(place_count[p]):
+                x, y = _random_free(states, i, g, width, height)
+                g[x, y] = place_kind[p]
+        x, y = _random_free(states, i, g, width, height)
+        px[i] = x
+        py[i] = y
+        facing[i] = start_facing
+
+
+@nb.njit(cache=True, parallel=True)
+def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, station_recipes, station_nrec,
+                rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed):
+    """Apply actions where ``acting``; returns the number of acting copies with an invalid action."""
+    n, width, height = grid.shape
+    bad = 0
+    for i in nb.prange(n):
+        if not acting[i]:
+            continue
+        a = actions[i]
+        if a < 0 or a > 4:
+            bad += 1
+            continue
+        if a < 4:
+            facing[i] = a
+            x = px[i] + _DX[a]
+            y = py[i] + _DY[a]
+            if 0 <= x < width and 0 <= y < height and grid[i, x, y] == 0:
+                px[i] = x
+                py[i] = y
+            continue
+        # USE on the faced cell
+        f = facing[i]
+        x = px[i] + _DX[f]
+        y = py[i] + _DY[f]
+        if not (0 <= x < width and 0 <= y < height):
+            continue
+        k = grid[i, x, y]
+        if k == 0:
+            continue
+        if is_primitive[k]:
+            inv[i, k] += 1
+            grid[i, x, y] = 0
+        elif station_nrec[k] > 0:
+            # which recipes' inputs are held at the moment of USE
+            ready = np.int64(0)
+            for j in range(station_nrec[k]):
+                r = station_recipes[k, j]
+                ok = True
+                for m in range(rec_nin[r]):
+                    if inv[i, rec_in_kind[r, m]] < rec_in_count[r, m]:
+                        ok = False
+                if ok:
+                    ready |= np.int64(1) << np.int64(j)
+            # apply them once each in file order (inputs still there: earlier ones may share)
+            for j in range(station_nrec[k]):
+                if not (ready >> np.int64(j)) & np.int64(1):
+                    continue
+                r = station_recipes[k, j]
+                ok = True
+                for m in range(rec_nin[r]):
+                    if inv[i, rec_in_kind[r, m]] < rec_in_count[r, m]:
+                        ok = False
+                if ok:
+                    for m in range(rec_nin[r]):
+                        inv[i, rec_in_kind[r, m]] -= rec_in_count[r, m]
+                    inv[i, rec_output[r]] += 1
+        else:
+            for j in range(clear_tools.shape[1]):
+                tool = clear_tools[k, j]
+                if tool < 0:
+                    break
+                if inv[i, tool] > 0:
+                    grid[i, x, y] = 0
+                    if tool_consumed[tool]:
+                        inv[i, tool] -= 1
+                    break
+    return bad
+
+
+@nb.njit(cache=True, parallel=True)
+def goal_kernel(tasks, inv, task_goal, out):
+    for i in nb.prange(tasks.shape[0]):
+        out[i] = inv[i, task_goal[tasks[i]]] > 0
+
+
+@nb.njit(cache=True, inline="always")
+def _emit(i, grid, px, py, facing, inv, bmask, pooled, idx, val):
+    """Write copy i's nonzero features (increasing index) into idx/val; return their number."""
+    _, width, height = grid.shape
+    s = inv.shape[1]
+    x0 = px[i]
+    y0 = py[i]
+    n = 0
+    # 5 x 5 window
+    h = VIEW // 2
+    for wx in range(VIEW):
+        x = x0 - h + wx
+        if x < 0 or x >= width:
+            continue
+        for wy in range(VIEW):
+            y = y0 - h + wy
+            if y < 0 or y >= height:
+                continue
+            k = grid[i, x, y]
+            if k != 0:
+                idx[n] = (wx * VIEW + wy) * s + k
+                val[n] = 1.0
+                n += 1
+    # 25 x 25 window pooled in 5 x 5 blocks: kind bits per block
+    for b in range(NB * NB):
+        pooled[b] = bmask[x0, y0, b]
+    hb = BIG // 2
+    for x in range(1, width - 1):
+        bx = (x - x0 + hb) // POOL
+        for y in range(1, height - 1):
+            k = grid[i, x, y]
+            if k != 0:
+                by = (y - y0 + hb) // POOL
+                pooled[bx * NB + by] |= np.int64(1) << np.int64(k)
+    base = VIEW * VIEW * s
+    for b in range(NB * NB):
+        m = pooled[b]
+        while m != 0:
+            low = m & (-m)
+            k = _DEBRUIJN_TABLE[((np.uint64(low) * _DEBRUIJN) >> _S58) & _M63]
+            idx[n] = base + b * s + k
+            val[n] = 1.0
+            n += 1
+            m ^= low
+    # inventory, facing, constant
+    base = 2 * VIEW * VIEW * s
+    for k in range(s):
+        c = inv[i, k]
+        if c != 0:
+            idx[n] = base + k
+            val[n] = c
+            n += 1
+    idx[n] = base + s + facing[i]
+    val[n] = 1.0
+    n += 1
+    idx[n] = base + s + 4
+    val[n] = 1.0
+    n += 1
+    return n
+
+
+@nb.njit(cache=True, parallel=True)
+def dense_kernel(out, rows, incremental, grid, px, py, facing, inv, bmask, pooled, written, values, nwritten):
+    """Dense features of copies ``rows`` into ``out``.
+
+    ``incremental``: ``out`` is the buffer written last time with ``rows`` = all
+    copies, and only the entries listed in ``written``/``nwritten`` are nonzero,
+    so only those are cleared (instead of the whole row).
+    """
+    for j in nb.prange(rows.shape[0]):
+        i = rows[j]
+        row = out[j]
+        if incremental:
+            for m in range(nwritten[i]):
+                row[written[i, m]] = 0.0
+        else:
+            row[:] = 0.0
+        n = _emit(i, grid, px, py, facing, inv, bmask, pooled[i], written[i], values[i])
+        for m in range(n):
+            row[written[i, m]] = values[i, m]
+        nwritten[i] = n
+
+
+@nb.njit(cache=True, parallel=True)
+def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, bmask, pooled):
+    for j in nb.prange(rows.shape[0]):
+        i = rows[j]
+        n = _emit(i, grid, px, py, facing, inv, bmask, pooled[i], indices[j], vals[j])
+        counts[j] = n
+        for m in range(n, indices.shape[1]):
+            indices[j, m] = 0
+            vals[j, m] = 0.0

@@ -163,7 +163,12 @@ class SketchEnv(gym.Env):
         reward = float(result.reward[0])
         terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
         if hasattr(self.core.world, "reward_parts"):
-            info["reward_parts"] = self.core.world.reward_parts(0)
+            # the world's parts plus the sketch layer's goal reward (paid at the final STOP)
+            parts = dict(self.core.world.reward_parts(0))
+            final = terminated and self.core.pointer[0] >= self.core.sketch_lengths[self.core.task[0]]
+            paid = final and bool(self.core.world.goal_reached(self.core.task)[0])
+            parts["goal"] = float(self.core.world.goal_reward) if paid else 0.0
+            info["reward_parts"] = parts
         return obs, reward, terminated, truncated, info
 
     def render(self):

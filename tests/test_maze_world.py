@@ -1,0 +1,391 @@
+"""The maze world: generation rules, doors and keys, sensors, determinism, bad world files."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sketchrl  # noqa: F401  (registers the Gymnasium ids)
+from sketchrl.env import make_sketch_env, make_world
+from sketchrl.spec import WorldFileError, builtin_world_path, parse_world_spec, read_toml
+from sketchrl.worlds.maze import ACTION_NAMES, USE, MazeWorld
+
+DOWN, UP, LEFT, RIGHT = (ACTION_NAMES.index(a) for a in ("down", "up", "left", "right"))
+STOP = len(ACTION_NAMES)
+RAW = read_toml(builtin_world_path("maze"))
+
+
+def spec_from(mutate=None, path="test_maze.toml"):
+    data = copy.deepcopy(RAW)
+    if mutate is not None:
+        mutate(data)
+    return parse_world_spec(data, path, "maze")
+
+
+def world_for(n, task_names=None, seed=0):
+    """n copies reset with their tasks cycling through ``task_names`` (default all), seeds seed..seed+n-1."""
+    from sketchrl import rng
+
+    world = make_world("maze", n)
+    names = task_names or world.spec.task_names
+    tasks = np.array([world.spec.task_index(names[i % len(names)]) for i in range(n)], np.int64)
+    states = rng.seed_states(seed + np.arange(n))
+    world.reset(np.ones(n, bool), tasks, states)
+    return world, tasks
+
+
+def walk_rooms(world, i, task):
+    """The rooms of copy i's walk, start room first."""
+    x, y = (int(v) for v in world.start_room[i])
+    rooms = [(x, y)]
+    for symbol in world.spec.tasks[task].sketch:
+        dx, dy = world.config.moves[symbol]
+        x, y = x + dx, y + dy
+        rooms.append((x, y))
+    return rooms
+
+
+def act(world, actions):
+    actions = np.asarray(actions, np.int64)
+    world.step(actions, np.ones(len(actions), bool))
+
+
+def features(world):
+    out = np.zeros((world.num_envs, world.feature_size), np.float32)
+    world.write_features(out)
+    return out
+
+
+# --- generation ----------------------------------------------------------------------
+
+
+def test_board_is_bounding_box_plus_zero_or_one_room_each_side():
+    world, tasks = world_for(400)
+    s = world.config.room_size
+    grown = {"x": set(), "y": set()}
+    for i, t in enumerate(tasks):
+        rooms = walk_rooms(world, i, t)
+        xs, ys = [r[0] for r in rooms], [r[1] for r in rooms]
+        # the walk stays on the board; extra rooms on each side are 0 or 1
+        left, right = min(xs), world.rooms[i, 0] - 1 - max(xs)
+        down, up = min(ys), world.rooms[i, 1] - 1 - max(ys)
+        assert {left, right, down, up} <= {0, 1}, (i, left, right, down, up)
+        grown["x"].add((left, right))
+        grown["y"].add((down, up))
+        assert tuple(world.board_size[i]) == (s * world.rooms[i, 0] + 1, s * world.rooms[i, 1] + 1)
+        assert tuple(world.goal_room[i]) == rooms[-1]
+        # the agent starts at the centre of the start room
+        assert tuple(world.pos[i]) == (s * rooms[0][0] + s // 2, s * rooms[0][1] + s // 2)
+        assert world.board(i).shape == tuple(world.board_size[i])
+    assert grown["x"] == grown["y"] == {(0, 0), (0, 1), (1, 0), (1, 1)}
+    assert world.rooms[:, 0].max() <= world.max_rooms[0] and world.rooms[:, 1].max() <= world.max_rooms[1]
+
+
+def test_door_mid_wall_on_every_wall_the_walk_crosses():
+    world, tasks = world_for(200)
+    s, c = world.config.room_size, world.config.room_size // 2
+    for i, t in enumerate(tasks):
+        doors = {(x, y) for x, y, _ in world.doors(i)}
+        rooms = walk_rooms(world, i, t)
+        for (ax, ay), (bx, by) in zip(rooms, rooms[1:], strict=False):
+            if ax != bx:
+                cell = (s * max(ax, bx), s * ay + c)
+            else:
+                cell = (s * ax + c, s * max(ay, by))
+            assert cell in doors, (i, rooms, cell, doors)
+        board = world.board(i)
+        for x, y, _ in world.doors(i):
+            # doors lie on inner walls, never on the outer ring or a corner
+            assert (x % s == 0) != (y % s == 0)
+            assert 0 < x < board.shape[0] - 1 and 0 < y < board.shape[1] - 1
+
+
+def test_keys_lie_in_the_room_before_their_door_near_its_centre():
+    world, tasks = world_for(400)
+    s, c = world.config.room_size, world.config.room_size // 2
+    lo, hi = world.config.key_offset_min, world.config.key_offset_max
+    keyed, walk_doors, offsets = 0, 0, set()
+    for i, t in enumerate(tasks):
+        rooms = walk_rooms(world, i, t)
+        for k in range(world.n_keys[i]):
+            d = world.key_door[i, k]
+            rx, ry = world.door_rooms[i, d, :2]
+            ox, oy = world.key_x[i, k] - (s * rx + c), world.key_y[i, k] - (s * ry + c)
+            assert lo <= ox <= hi and lo <= oy <= hi
+            offsets.add((int(ox), int(oy)))
+            assert world.door_locked[i, d]
+        # the first doors are the walk's, in order; their "before" room is the walk's room before
+        n_walk = len(rooms) - 1
+        for d in range(n_walk):
+            assert tuple(world.door_rooms[i, d, :2]) == rooms[d]
+            assert tuple(world.door_rooms[i, d, 2:]) == rooms[d + 1]
+        walk_doors += n_walk
+        keyed += int(np.sum(world.key_door[i, : world.n_keys[i]] < n_walk))
+    assert offsets == {(x, y) for x in range(lo, hi + 1) for y in range(lo, hi + 1)}
+    assert 0.45 < keyed / walk_doors < 0.55, keyed / walk_doors  # key_probability 0.5, ~1000 doors
+
+
+def test_extra_doors_only_when_both_sides_have_several_rooms():
+    world, tasks = world_for(400)
+    extra_seen = 0
+    for i, t in enumerate(tasks):
+        n_walk = len(world.spec.tasks[t].sketch)
+        n_extra = world.n_doors[i] - n_walk
+        rx, ry = world.rooms[i]
+        if rx == 1 or ry == 1:
+            assert n_extra == 0
+        else:
+            assert 0 <= n_extra <= min(rx, ry)
+            extra_seen += n_extra
+        # extra doors go right or down from their "before" room
+        for d in range(n_walk, world.n_doors[i]):
+            dx = world.door_rooms[i, d, 2] - world.door_rooms[i, d, 0]
+            dy = world.door_rooms[i, d, 3] - world.door_rooms[i, d, 1]
+            assert (dx, dy) in ((1, 0), (0, -1))
+    assert extra_seen > 100
+
+
+def test_same_seed_same_mazes_different_seed_different_mazes():
+    a, _ = world_for(50, seed=3)
+    b, _ = world_for(50, seed=3)
+    c, _ = world_for(50, seed=4)
+    for name in ("rooms", "start_room", "n_doors", "door_x", "door_y", "n_keys", "key_x", "key_y", "pos"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert not (np.array_equal(a.rooms, c.rooms) and np.array_equal(a.door_x, c.door_x)
+                and np.array_equal(a.key_x, c.key_x))
+
+
+# --- doors, keys and USE, on a constructed maze --------------------------------------------
+
+
+def build(world, i, rooms, start, goal, doors, keys, pos):
+    """Write a hand-made maze into copy i: doors [(x, y, room_a, room_b)], keys [(x, y, door index)]."""
+    world.rooms[i] = rooms
+    world.start_room[i] = start
+    world.goal_room[i] = goal
+    world.pos[i] = pos
+    world.n_doors[i] = len(doors)
+    world.door_locked[i] = False
+    for d, (x, y, ra, rb) in enumerate(doors):
+        world.door_x[i, d], world.door_y[i, d] = x, y
+        world.door_rooms[i, d] = (*ra, *rb)
+    world.n_keys[i] = len(keys)
+    world.key_alive[i] = False
+    for k, (x, y, d) in enumerate(keys):
+        world.key_x[i, k], world.key_y[i, k], world.key_door[i, k] = x, y, d
+        world.key_alive[i, k] = True
+        world.door_locked[i, d] = True
+
+
+def two_by_two(world, i=0, pos=(5, 3)):
+    """Rooms (0,0) (1,0) (0,1) (1,1); locked door (6,3) between the lower rooms with its key at (4,4);
+    open door (9,6) between (1,0) and (1,1); locked door (6,9) between (1,1) and (0,1), key (10,10)."""
+    build(world, i, rooms=(2, 2), start=(0, 0), goal=(1, 0),
+          doors=[(6, 3, (0, 0), (1, 0)), (9, 6, (1, 0), (1, 1)), (6, 9, (1, 1), (0, 1))],
+          keys=[(4, 4, 0), (10, 10, 2)], pos=pos)
+
+
+def test_locked_door_blocks_and_use_on_its_key_opens_it():
+    world = make_world("maze", 1)
+    two_by_two(world, pos=(5, 3))
+    act(world, [RIGHT])
+    assert tuple(world.pos[0]) == (5, 3)  # (6, 3) is locked
+    act(world, [UP])
+    act(world, [RIGHT])
+    assert tuple(world.pos[0]) == (5, 4)  # walls block too
+    act(world, [LEFT])
+    act(world, [USE])
+    assert world.key_alive[0].tolist()[:2] == [False, True] and not world.door_locked[0, 0]
+    assert world.door_locked[0, 2]
+    for a in (RIGHT, DOWN, RIGHT, RIGHT):
+        act(world, [a])
+    assert tuple(world.pos[0]) == (7, 3)  # through the opened door into room (1, 0)
+    assert world.goal_reached(np.zeros(1, np.int64))[0]
+
+
+def test_use_elsewhere_changes_nothing():
+    world = make_world("maze", 1)
+    two_by_two(world, pos=(3, 3))
+    before = {k: v.copy() for k, v in vars(world).items() if isinstance(v, np.ndarray)}
+    for _ in range(3):
+        act(world, [USE])
+    for k, v in before.items():
+        assert np.array_equal(v, getattr(world, k)), k
+
+
+def test_copies_not_acting_do_not_move():
+    world = make_world("maze", 2)
+    two_by_two(world, 0, pos=(3, 3))
+    two_by_two(world, 1, pos=(3, 3))
+    world.step(np.array([UP, UP]), np.array([True, False]))
+    assert world.pos.tolist() == [[3, 4], [3, 3]]
+
+
+def test_goal_is_a_floor_cell_of_the_goal_room_not_its_doorway():
+    world = make_world("maze", 1)
+    two_by_two(world, pos=(6, 3))  # in the doorway between (0, 0) and the goal room (1, 0)
+    world.door_locked[0] = False
+    tasks = np.zeros(1, np.int64)
+    assert not world.goal_reached(tasks)[0]
+    act(world, [RIGHT])
+    assert world.goal_reached(tasks)[0]
+    for a in (RIGHT, RIGHT, UP, UP, UP):  # into the doorway (9, 6) of the room above
+        act(world, [a])
+    assert tuple(world.pos[0]) == (9, 6) and not world.goal_reached(tasks)[0]
+
+
+# --- sensors ----------------------------------------------------------------------------
+
+
+def strength(dx, dy, radius=10.0):
+    return max(0.0, radius - np.hypot(dx, dy)) / radius
+
+
+def test_sensor_features_known_answers():
+    world = make_world("maze", 3)
+    two_by_two(world, 0, pos=(3, 3))  # centre of room (0, 0)
+    two_by_two(world, 1, pos=(9, 3))  # centre of room (1, 0)
+    two_by_two(world, 2, pos=(6, 3))  # standing in the locked doorway: counts as room (1, 0)
+    f = features(world)
+    # room (0,0): locked door (6,3) straight right at 3; key (4,4) up-right at sqrt 2;
+    # door (9,6) joins (1,0)-(1,1) and door (6,9), key (10,10) are elsewhere: unseen
+    d, k = strength(3, 0), strength(1, 1)
+    np.testing.assert_allclose(f[0], [0, d, d, d, 0, 0, 0, 0, 0, k, 0, k], rtol=1e-6)
+    # room (1,0): locked door (6,3) straight left at 3; open door (9,6) straight up at 3; key (4,4) unseen
+    np.testing.assert_allclose(f[1], [d, 0, d, d, d, d, 0, d, 0, 0, 0, 0], rtol=1e-6)
+    # on the door itself: distance 0 reads 1 on all four sensors; door (9,6) up-right at (3, 3)
+    e = strength(3, 3)
+    np.testing.assert_allclose(f[2], [1, 1, 1, 1, 0, e, 0, e, 0, 0, 0, 0], rtol=1e-6)
+    # picking up the key turns the door's reading from "locked" into "open"
+    world.pos[0] = (4, 4)
+    act(world, [USE, USE, USE])
+    world.pos[0] = (3, 3)
+    np.testing.assert_allclose(features(world)[0], [0, 0, 0, 0, 0, d, d, d, 0, 0, 0, 0], rtol=1e-6)
+    # rows select copies
+    out = np.zeros((1, 12), np.float32)
+    world.write_features(out, np.array([1]))
+    np.testing.assert_allclose(out[0], f[1])
+
+
+def test_sensor_radius_comes_from_the_world_file():
+    spec = spec_from(lambda d: d["maze"].update(sensor_radius=2.5))
+    world = MazeWorld(spec, 1)
+    two_by_two(world, pos=(3, 3))
+    f = features(world)[0]
+    assert f[:4].tolist() == [0, 0, 0, 0]  # the door at distance 3 is out of range
+    k = strength(1, 1, 2.5)
+    np.testing.assert_allclose(f[8:], [0, k, 0, k], rtol=1e-6)
+
+
+def test_features_stay_in_the_declared_box_on_random_play():
+    env = make_sketch_env("maze", 64)
+    env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    out = np.zeros((64, 12), np.float32)
+    for _ in range(150):
+        r = env.step(rng.integers(0, STOP + 1, 64))
+        env.write_features(out)
+        assert out.min() >= env.world.feature_low and out.max() <= env.world.feature_high
+        env.restart(r.terminated | r.truncated)
+
+
+# --- batch equals singles ------------------------------------------------------------------
+
+
+def test_batch_matches_single_envs_on_same_seeds_and_actions():
+    n, steps = 12, 120
+    rng = np.random.default_rng(11)
+    actions = rng.integers(0, STOP + 1, (steps, n))
+
+    def run(env, cols):
+        env.reset(seed=[100 + c for c in cols])
+        out = np.zeros((len(cols), 12), np.float32)
+        trace = []
+        for t in range(steps):
+            r = env.step(actions[t, cols])
+            env.write_features(out)
+            trace.append((out.copy(), r.reward.copy(), r.terminated.copy(), env.world.pos.copy(), env.task.copy()))
+            env.restart(r.terminated | r.truncated)
+        return trace
+
+    batch = run(make_sketch_env("maze", n), list(range(n)))
+    for c in range(n):
+        single = run(make_sketch_env("maze", 1), [c])
+        for t in range(steps):
+            for b, s in zip(batch[t], single[t], strict=True):
+                assert np.array_equal(b[c], s[0]), (c, t)
+
+
+# --- Gymnasium and pictures -----------------------------------------------------------------
+
+
+def test_gymnasium_env_and_native_vector_env():
+    env = gym.make("sketchrl/Maze-v0", task="room 6", render_mode="ansi")
+    obs, info = env.reset(seed=0)
+    assert obs["features"].shape == (12,) and info["sketch"] == ("up", "right", "up")
+    text = env.render()
+    assert "locked door" in text and "goal room" in text and "@@" in text
+    vec = gym.make_vec("sketchrl/Maze-v0", num_envs=7)
+    assert type(vec).__name__ == "SketchVectorEnv"
+    obs, _ = vec.reset(seed=1)
+    assert obs["features"].shape == (7, 12)
+    obs, reward, term, trunc, _ = vec.step(np.full(7, STOP))
+    assert reward.shape == (7,)
+
+
+def test_rgb_picture_shows_the_board():
+    world, _ = world_for(1)
+    image = world.render_rgb(0)
+    w, h = world.board_size[0]
+    assert image.dtype == np.uint8 and image.shape[2] == 3 and image.shape[1] // w == image.shape[0] // h
+    colours = world.config.colours
+    tile = image.shape[0] // h
+    x, y = world.pos[0]
+    # the agent's tile (rows count down from the top: y up)
+    assert tuple(image[(h - 1 - y) * tile, x * tile]) == colours["agent"]
+    assert tuple(image[0, 0]) == colours["wall"]
+
+
+# --- bad world files ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "mutate, key, message",
+    [
+        (lambda d: d["world"].update(symbols=["left", "right", "up", "down", "jump"]), "world.symbols",
+         "'jump' is not a direction"),
+        (lambda d: d["tasks"][0].update(sketch=["left", "north"]), "sketch", "'north' is not defined"),
+        (lambda d: d["maze"].update(key_probability=1.5), "maze.key_probability", "probability"),
+        (lambda d: d["maze"].update(extra_door_key_probability="half"), "maze.extra_door_key_probability",
+         "expected int or float"),
+        (lambda d: d["maze"]["moves"].update(up=[1, 1]), "maze.moves.up", "unit step"),
+        (lambda d: d["maze"]["moves"].pop("down"), "maze.moves", "'down'"),
+        (lambda d: d["maze"].update(key_offset_max=3), "maze.key_offset_min", "leave the room"),
+        (lambda d: d["maze"].update(room_size=2), "maze.room_size", ">= 3"),
+        (lambda d: d["maze"].pop("sensor_radius"), "maze.sensor_radius", "missing"),
+        (lambda d: d["maze"].update(sensor_radius=0), "maze.sensor_radius", "> 0"),
+        (lambda d: d["maze"].update(extra_door_directions=["diagonal"]), "maze.extra_door_directions",
+         "'diagonal'"),
+        (lambda d: d["render"]["glyphs"].update(key="kk"), "render.glyphs.key", "one character"),
+        (lambda d: d["render"]["colours"].update(wall=[0, 0, 300]), "render.colours.wall", "0..255"),
+        (lambda d: d.pop("maze"), "maze", "missing"),
+    ],
+)
+def test_bad_world_files_name_file_and_key(mutate, key, message):
+    with pytest.raises(WorldFileError, match=message) as e:
+        MazeWorld(spec_from(mutate, "bad_maze.toml"), 1)
+    assert key in e.value.key and "bad_maze.toml" in str(e.value)
+
+
+def test_a_new_task_in_the_world_file_needs_no_code():
+    spec = spec_from(lambda d: d["tasks"].append({"name": "long way", "sketch": ["right"] * 4 + ["up"]}))
+    world = MazeWorld(spec, 3)
+    assert world.max_rooms[0] >= 7
+    from sketchrl import rng
+
+    t = spec.task_index("long way")
+    world.reset(np.ones(3, bool), np.full(3, t), rng.seed_states([0, 1, 2]))
+    assert (world.goal_room - world.start_room).tolist() == [[4, 1]] * 3

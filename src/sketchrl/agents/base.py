@@ -90,11 +90,12 @@ class ObsBatch:
     Exactly one of the two feature forms is set:
 
     * dense: ``features`` float32 (B, F);
-    * sparse: ``active_indices`` int64 (B, K) and ``active_values`` float32
-      (B, K): row b's features are ``values[b, k]`` at ``indices[b, k]``;
-      padding entries have value 0 (and any valid index, usually 0), so
-      ``torch.nn.functional.embedding_bag(indices, W, per_sample_weights=values,
-      mode="sum")`` is exactly ``features @ W``.
+    * sparse: ``active_indices`` int32 or int64 (B, K), ``active_values``
+      float32 (B, K) and optionally ``active_counts`` int32 (B,): row b's
+      features are ``values[b, k]`` at ``indices[b, k]`` for ``k < counts[b]``;
+      padding entries have value 0 and index 0, so reading all K slots gives
+      the same result (``counts`` only saves work). :func:`sketchrl.agents.sparse.sparse_linear`
+      computes ``features @ W`` from them.
 
     ``task`` and ``symbol`` are int64 (B,): the task index and the current
     subtask symbol of each row.
@@ -105,6 +106,7 @@ class ObsBatch:
     features: torch.Tensor | None = None
     active_indices: torch.Tensor | None = None
     active_values: torch.Tensor | None = None
+    active_counts: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         if (self.features is None) == (self.active_indices is None):
@@ -124,7 +126,7 @@ class ObsBatch:
         if self.features is not None:
             return self.features
         out = torch.zeros(len(self), feature_size, dtype=torch.float32)
-        out.scatter_add_(1, self.active_indices, self.active_values)
+        out.scatter_add_(1, self.active_indices.long(), self.active_values)
         return out
 
 

@@ -5,17 +5,17 @@
 * ``task``: one scalar per task;
 * ``none``: one scalar.
 
-All start at zero. Sparse observations are read with one ``embedding_bag``
-over (task, feature) pairs, so no dense feature matrix is ever built.
+All start at zero. Sparse observations are read with one sparse product over
+(task, feature) pairs, so no dense feature matrix is ever built.
 """
 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from sketchrl.agents.base import ObsBatch
+from sketchrl.agents.sparse import sparse_linear
 
 CRITIC_KINDS = ("state+task", "state", "task", "none")
 
@@ -44,8 +44,8 @@ class Critic(nn.Module):
         if self.weight is None:
             return value
         if obs.sparse:
-            idx = obs.active_indices + (head * self.feature_size).unsqueeze(1)
-            lin = F.embedding_bag(idx, self.weight, per_sample_weights=obs.active_values, mode="sum")
+            lin = sparse_linear(self.weight, obs.active_indices, obs.active_values, obs.active_counts,
+                                head * self.feature_size)
             return value + lin.squeeze(1)
         w = self.weight.view(-1, self.feature_size)
         if w.shape[0] == 1:

@@ -58,8 +58,8 @@ class TrainConfig:
     episodes: int = _f(3_000_000, "stop after this many training episodes")
     # --- environment and sampling
     num_envs: int = _f(256, "environment copies stepped in lockstep by the sampler")
-    max_steps: int = _f(100, "episode cap (steps, STOPs included)")
-    max_subtask_steps: int = _f(15, "steps inside one subtask before STOP is forced")
+    max_steps: int | None = _f(None, "episode cap, STOPs included (default: the world file's, else 100)")
+    max_subtask_steps: int | None = _f(None, "steps in one subtask before STOP is forced (default: the world file's, else 15; the independent agent: 100)")
     sparse: bool = _f(True, "feed sparse (active-index) features when the world and agent support them")
     # --- runtime
     threads: int = _f(2, "torch intra-op threads")
@@ -75,7 +75,11 @@ class TrainConfig:
 
         for name in ("hidden", "batch_transitions", "updates_per_round", "episodes", "num_envs",
                      "max_steps", "max_subtask_steps", "threads"):
-            need(isinstance(getattr(self, name), int) and getattr(self, name) >= 1, name, "must be an integer >= 1")
+            value = getattr(self, name)
+            if value is None and name in ("max_steps", "max_subtask_steps"):
+                continue
+            need(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name,
+                 "must be an integer >= 1")
         need(self.lr > 0, "lr", "must be > 0")
         need(0 < self.gamma <= 1, "gamma", "must be in (0, 1]")
         need(0 <= self.rmsprop_alpha < 1, "rmsprop_alpha", "must be in [0, 1)")

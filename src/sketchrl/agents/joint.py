@@ -1,0 +1,81 @@
+"""The joint baseline (SPEC section 7): one policy for every task, told the whole sketch.
+
+The policy is a single MLP (one hidden layer of ``hidden`` ReLU units, logits
+over the world's actions + STOP) whose input is the world's features followed by
+a one-hot encoding of the task's whole sketch: ``max_sketch_length`` positions x
+``num_symbols`` slots, position k holding the k-th symbol (all zeros past the
+sketch's end). Both sizes come from the sketch table of the world file, so a
+world file with longer sketches or more symbols gives a wider input.
+
+It is the modular agent's MLP stack with a single "symbol", fed the widened
+input; critics and STOP rules are the same as the modular agent's. The policy is
+not told the sketch pointer; like the modular agent it sees only features (and
+here the sketch).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
+from sketchrl.agents.critic import Critic
+from sketchrl.agents.modular import SymbolMLPs
+from sketchrl.training.config import TrainConfig
+
+
+def sketch_onehot(sketch_table: np.ndarray, num_symbols: int) -> np.ndarray:
+    """(num_tasks, max_len * num_symbols) float32: slot ``k * num_symbols + s`` is 1 when step k is symbol s."""
+    table = np.asarray(sketch_table)
+    if table.ndim != 2:
+        raise ValueError(f"sketch_table must be (num_tasks, max_len), got shape {table.shape}")
+    if table.max() >= num_symbols:
+        raise ValueError(f"sketch_table names symbol {int(table.max())} but there are {num_symbols} symbols")
+    tasks, length = table.shape
+    out = np.zeros((tasks, length * num_symbols), np.float32)
+    task, pos = np.nonzero(table >= 0)
+    out[task, pos * num_symbols + table[task, pos]] = 1.0
+    return out
+
+
+class JointAgent(Agent):
+    """One shared policy over features + sketch one-hot; critics keyed by task."""
+
+    name = "joint"
+    accepts_sparse = True
+
+    def __init__(self, info: SpecInfo, config: TrainConfig):
+        super().__init__(info, config)
+        code = sketch_onehot(info.sketch_table, info.num_symbols)
+        self.sketch_size = code.shape[1]
+        self.input_size = info.feature_size + self.sketch_size
+        # the sketch part of every task as (index, value) pairs, padded with value 0
+        length = info.sketch_table.shape[1]
+        idx = np.zeros((info.num_tasks, length), np.int64)
+        val = np.zeros((info.num_tasks, length), np.float32)
+        for t in range(info.num_tasks):
+            (slots,) = np.nonzero(code[t])
+            idx[t, : len(slots)] = info.feature_size + slots
+            val[t, : len(slots)] = 1.0
+        self.register_buffer("sketch_code", torch.from_numpy(code), persistent=False)
+        self.register_buffer("sketch_index", torch.from_numpy(idx), persistent=False)
+        self.register_buffer("sketch_value", torch.from_numpy(val), persistent=False)
+        gen = torch.Generator().manual_seed(int(config.seed))
+        self.policy = SymbolMLPs(1, self.input_size, config.hidden, info.num_actions, config.stop_bias, gen)
+        self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
+
+    def policy_input(self, obs: ObsBatch) -> ObsBatch:
+        """The observation with the sketch one-hot appended, under the single symbol 0."""
+        task = obs.task
+        zero = torch.zeros_like(task)
+        if obs.sparse:
+            return ObsBatch(task=task, symbol=zero,
+                            active_indices=torch.cat([obs.active_indices, self.sketch_index[task]], 1),
+                            active_values=torch.cat([obs.active_values, self.sketch_value[task]], 1))
+        return ObsBatch(task=task, symbol=zero, features=torch.cat([obs.features, self.sketch_code[task]], 1))
+
+    def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
+        return self.policy(self.policy_input(obs))
+
+    def value(self, obs: ObsBatch) -> torch.Tensor:
+        return self.critic(obs)

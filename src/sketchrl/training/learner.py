@@ -1,0 +1,74 @@
+"""The decoupled actor-critic update (SPEC section 6).
+
+For a batch of transitions with Monte-Carlo returns R:
+
+* advantage ``A = R - V(s)`` with V detached for the actor;
+* actor loss ``-sum log pi(a|s) * A - entropy_coef * sum entropy`` over the
+  transitions whose STOP was not forced (forced stops get no gradient, but
+  their episode's return already flowed into the earlier steps' R);
+* critic loss ``critic_coef * sum (R - V(s))^2`` over all transitions;
+* RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm).
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from sketchrl.agents.base import Agent
+from sketchrl.training.config import TrainConfig
+from sketchrl.training.sampler import Batch
+
+
+def actor_critic_losses(logits: torch.Tensor, values: torch.Tensor, action: torch.Tensor,
+                        returns: torch.Tensor, actor_mask: torch.Tensor
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(actor, critic, entropy)`` summed over the batch (actor and entropy over ``actor_mask``)."""
+    logp = torch.log_softmax(logits, dim=1)
+    chosen = logp.gather(1, action.view(-1, 1)).squeeze(1)
+    advantage = returns - values.detach()
+    mask = actor_mask.to(logp.dtype)
+    actor = -(chosen * advantage * mask).sum()
+    entropy = (-(logp.exp() * logp).sum(1) * mask).sum()
+    critic = ((returns - values) ** 2).sum()
+    return actor, critic, entropy
+
+
+class ActorCriticLearner:
+    """Owns the optimiser; :meth:`update` applies one gradient step to a batch."""
+
+    def __init__(self, agent: Agent, config: TrainConfig):
+        self.agent = agent
+        self.config = config
+        self.params = [p for p in agent.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.RMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
+                                             eps=config.rmsprop_eps)
+        self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One update; returns per-transition mean losses and the pre-clip gradient norm."""
+        cfg, clock = self.config, time.perf_counter
+        t0 = clock()
+        logits = self.agent.forward_policy(batch.obs)
+        values = self.agent.value(batch.obs)
+        actor, critic, entropy = actor_critic_losses(logits, values, batch.action, batch.returns,
+                                                     batch.actor_mask)
+        loss = actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
+        t1 = clock()
+        self.optimizer.zero_grad(set_to_none=False)
+        loss.backward()
+        if cfg.grad_clip > 0:
+            norm = float(torch.nn.utils.clip_grad_norm_(self.params, cfg.grad_clip))
+        else:
+            norm = float(torch.linalg.vector_norm(torch.stack(
+                [torch.linalg.vector_norm(p.grad) for p in self.params if p.grad is not None])))
+        t2 = clock()
+        self.optimizer.step()
+        t3 = clock()
+        self.timers["learn_forward"] += t1 - t0
+        self.timers["learn_backward"] += t2 - t1
+        self.timers["learn_step"] += t3 - t2
+        n = max(batch.num_transitions, 1)
+        return {"actor": actor.item() / n, "critic": critic.item() / n, "entropy": entropy.item() / n,
+                "grad_norm": norm}

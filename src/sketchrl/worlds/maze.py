@@ -44,7 +44,9 @@ Conventions
 All randomness of copy ``i`` comes from ``states[i]`` (:mod:`sketchrl.rng`), so
 a batch seeded ``s, s+1, ...`` builds, copy for copy, the mazes of single
 worlds seeded ``s, s+1, ...``. The hot paths (reset, step, features, goal
-test) are numba kernels over the copies; no per-cell board array is stored
+test) are serial numba kernels over the copies (``parallel=True`` was measured
+on the 2-core machine: about 12 ms per call under load against 11 us (step)
+and 55 us (features) serial at N = 1000); no per-cell board array is stored
 (walls follow from the cell coordinates), only per-copy door and key lists
 sized for the largest maze any task of the world file can produce.
 """
@@ -232,11 +234,11 @@ def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, n_doors, d
         n_keys[i] = k + 1
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _reset(mask, tasks, states, walk_dx, walk_dy, walk_len, bbox, size, extra_max, key_p, extra_key_p,
            extra_tries, extra_dx, extra_dy, key_lo, key_hi, rooms, start, goal, pos, n_doors, door_x,
            door_y, door_rooms, door_locked, n_keys, key_x, key_y, key_door, key_alive):
-    for i in nb.prange(mask.shape[0]):
+    for i in range(mask.shape[0]):
         if not mask[i]:
             continue
         t = tasks[i]
@@ -280,10 +282,10 @@ def _reset(mask, tasks, states, walk_dx, walk_dy, walk_len, bbox, size, extra_ma
         pos[i, 1] = size * start[i, 1] + size // 2
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _step(actions, acting, use, move_dx, move_dy, size, pos, n_doors, door_x, door_y, door_locked,
           n_keys, key_x, key_y, key_door, key_alive):
-    for i in nb.prange(actions.shape[0]):
+    for i in range(actions.shape[0]):
         if not acting[i]:
             continue
         a = actions[i]
@@ -325,10 +327,10 @@ def _sense(out, j, group, x, y, ox, oy, radius):
         out[j, group + 3] += s
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _features(out, rows, size, radius, pos, n_doors, door_x, door_y, door_rooms, door_locked, n_keys,
               key_x, key_y, key_alive):
-    for j in nb.prange(rows.shape[0]):
+    for j in range(rows.shape[0]):
         i = rows[j]
         for f in range(out.shape[1]):
             out[j, f] = 0.0

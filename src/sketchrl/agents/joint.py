@@ -60,19 +60,38 @@ class JointAgent(Agent):
         self.register_buffer("sketch_code", torch.from_numpy(code), persistent=False)
         self.register_buffer("sketch_index", torch.from_numpy(idx), persistent=False)
         self.register_buffer("sketch_value", torch.from_numpy(val), persistent=False)
+        self.register_buffer("sketch_lengths", torch.from_numpy(np.asarray(info.sketch_lengths, np.int64)),
+                             persistent=False)
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policy = SymbolMLPs(1, self.input_size, config.hidden, info.num_actions, config.stop_bias, gen)
         self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
 
     def policy_input(self, obs: ObsBatch) -> ObsBatch:
-        """The observation with the sketch one-hot appended, under the single symbol 0."""
+        """The observation with the sketch one-hot appended, under the single symbol 0.
+
+        Sparse rows get the sketch's slots written right after their own
+        ``counts`` active entries (over padding), so ``counts`` stays exact.
+        """
         task = obs.task
         zero = torch.zeros_like(task)
-        if obs.sparse:
-            return ObsBatch(task=task, symbol=zero,
-                            active_indices=torch.cat([obs.active_indices, self.sketch_index[task]], 1),
-                            active_values=torch.cat([obs.active_values, self.sketch_value[task]], 1))
-        return ObsBatch(task=task, symbol=zero, features=torch.cat([obs.features, self.sketch_code[task]], 1))
+        if not obs.sparse:
+            return ObsBatch(task=task, symbol=zero, features=torch.cat([obs.features, self.sketch_code[task]], 1))
+        batch, width = obs.active_indices.shape
+        length = self.sketch_index.shape[1]
+        indices = torch.zeros(batch, width + length, dtype=torch.int64)
+        values = torch.zeros(batch, width + length, dtype=torch.float32)
+        indices[:, :width] = obs.active_indices
+        values[:, :width] = obs.active_values
+        if obs.active_counts is None:
+            start = torch.full((batch,), width, dtype=torch.int64)
+        else:
+            start = obs.active_counts.to(torch.int64)
+        where = start.unsqueeze(1) + torch.arange(length)
+        indices.scatter_(1, where, self.sketch_index[task])
+        values.scatter_(1, where, self.sketch_value[task])
+        counts = (start + self.sketch_lengths[task]).to(torch.int32)
+        return ObsBatch(task=task, symbol=zero, active_indices=indices, active_values=values,
+                        active_counts=counts)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
         return self.policy(self.policy_input(obs))

@@ -13,7 +13,7 @@ from sketchrl.env import make_sketch_env, make_world
 from sketchrl.spec import WorldFileError, builtin_world_path, parse_world_spec, read_toml
 from sketchrl.worlds.maze import ACTION_NAMES, USE, MazeWorld
 
-DOWN, UP, LEFT, RIGHT = (ACTION_NAMES.index(a) for a in ("down", "up", "left", "right"))
+DOWN, UP, LEFT, RIGHT = (ACTION_NAMES.index(a) for a in ("DOWN", "UP", "LEFT", "RIGHT"))
 STOP = len(ACTION_NAMES)
 RAW = read_toml(builtin_world_path("maze"))
 
@@ -389,3 +389,21 @@ def test_a_new_task_in_the_world_file_needs_no_code():
     t = spec.task_index("long way")
     world.reset(np.ones(3, bool), np.full(3, t), rng.seed_states([0, 1, 2]))
     assert (world.goal_room - world.start_room).tolist() == [[4, 1]] * 3
+
+
+def test_world_rejects_bad_actions_and_buffers():
+    world = make_world("maze", 2)
+    two_by_two(world, 0, pos=(3, 3))
+    two_by_two(world, 1, pos=(3, 3))
+    with pytest.raises(ValueError, match="out of range"):
+        world.step(np.array([UP, USE + 1]), np.ones(2, bool))
+    with pytest.raises(ValueError, match="out of range"):
+        world.step(np.array([-1, UP]), np.ones(2, bool))
+    assert world.pos.tolist()[0] == [3, 4]  # valid copies still stepped
+    world.step(np.array([USE + 1, UP]), np.array([False, True]))  # bad but not acting: ignored
+    with pytest.raises(ValueError, match="integers"):
+        world.step(np.array([0.5, 1.0]), np.ones(2, bool))
+    with pytest.raises(ValueError, match="shape"):
+        world.write_features(np.zeros((2, 11), np.float32))
+    with pytest.raises(ValueError, match="rows out of range"):
+        world.write_features(np.zeros((1, 12), np.float32), np.array([2]))

@@ -64,11 +64,11 @@ from sketchrl import rng
 from sketchrl.spec import WorldFileError, WorldSpec, require
 from sketchrl.worlds.base import World
 
-#: the world's actions, in index order (STOP is ``len(ACTION_NAMES)``);
-#: the four moves are looked up by name in the world file's ``[maze.moves]``
-ACTION_NAMES = ("down", "up", "left", "right", "use")
-USE = ACTION_NAMES.index("use")
-MOVE_NAMES = ACTION_NAMES[:USE]
+#: the world's actions, in index order (STOP is ``len(ACTION_NAMES)``), as in the crafting world;
+#: a move action's step is the direction of the same name, lower-cased, in ``[maze.moves]``
+ACTION_NAMES = ("DOWN", "UP", "LEFT", "RIGHT", "USE")
+USE = ACTION_NAMES.index("USE")
+MOVE_NAMES = tuple(a.lower() for a in ACTION_NAMES[:USE])
 
 #: cell codes of :meth:`MazeWorld.board`
 FLOOR, WALL, LOCKED_DOOR, OPEN_DOOR = 0, 1, 2, 3
@@ -133,7 +133,7 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
         moves[name] = (move[0], move[1])
     for name in MOVE_NAMES:
         if name not in moves:
-            raise WorldFileError(path, "maze.moves", f"missing the move of action {name!r}")
+            raise WorldFileError(path, "maze.moves", f"missing {name!r}, the move of action {name.upper()}")
     for symbol in spec.symbols:
         if symbol not in moves:
             raise WorldFileError(path, "world.symbols",
@@ -285,10 +285,14 @@ def _reset(mask, tasks, states, walk_dx, walk_dy, walk_len, bbox, size, extra_ma
 @nb.njit(cache=True)
 def _step(actions, acting, use, move_dx, move_dy, size, pos, n_doors, door_x, door_y, door_locked,
           n_keys, key_x, key_y, key_door, key_alive):
+    bad = 0
     for i in range(actions.shape[0]):
         if not acting[i]:
             continue
         a = actions[i]
+        if a < 0 or a > use:
+            bad += 1
+            continue
         x = pos[i, 0]
         y = pos[i, 1]
         if a == use:
@@ -309,6 +313,7 @@ def _step(actions, acting, use, move_dx, move_dy, size, pos, n_doors, door_x, do
                     continue
             pos[i, 0] = nx
             pos[i, 1] = ny
+    return bad
 
 
 @nb.njit(cache=True, inline="always")
@@ -447,9 +452,20 @@ class MazeWorld(World):
                self.key_x, self.key_y, self.key_door, self.key_alive)
 
     def step(self, actions: Any, acting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        _step(np.asarray(actions, np.int64), acting, USE, self._move_dx, self._move_dy, self.config.room_size,
-              self.pos, self.n_doors, self.door_x, self.door_y, self.door_locked, self.n_keys, self.key_x,
-              self.key_y, self.key_door, self.key_alive)
+        actions = np.asarray(actions)
+        if actions.dtype.kind not in "iu":
+            raise ValueError(f"maze actions must be integers, got dtype {actions.dtype}")
+        if actions.shape != (self.num_envs,) or np.shape(acting) != (self.num_envs,):
+            raise ValueError(f"expected actions and acting of shape ({self.num_envs},), "
+                             f"got {actions.shape} and {np.shape(acting)}")
+        bad = _step(actions.astype(np.int64, copy=False), np.asarray(acting, bool), USE, self._move_dx,
+                    self._move_dy, self.config.room_size, self.pos, self.n_doors, self.door_x, self.door_y,
+                    self.door_locked, self.n_keys, self.key_x, self.key_y, self.key_door, self.key_alive)
+        if bad:
+            wrong = actions[acting & ((actions < 0) | (actions > USE))]
+            names = ", ".join(f"{i}={a}" for i, a in enumerate(ACTION_NAMES))
+            raise ValueError(f"maze action {int(wrong[0])} out of range [0, {USE}] ({names}); "
+                             f"{bad} copies had an invalid action (none of them moved)")
         return self._reward, self._terminated
 
     def goal_reached(self, tasks: np.ndarray) -> np.ndarray:
@@ -458,7 +474,17 @@ class MazeWorld(World):
         return self._goal
 
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
-        rows = self._all_rows if rows is None else np.asarray(rows, np.int64)
+        if rows is None:
+            rows = self._all_rows
+        else:
+            rows = np.asarray(rows)
+            if rows.ndim != 1 or rows.dtype.kind not in "iu":
+                raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
+            if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+                raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
+            rows = rows.astype(np.int64, copy=False)
+        if out.ndim != 2 or out.shape != (rows.shape[0], self.feature_size):
+            raise ValueError(f"out must have shape ({rows.shape[0]}, {self.feature_size}), got {out.shape}")
         _features(out, rows, self.config.room_size, self.config.sensor_radius, self.pos, self.n_doors,
                   self.door_x, self.door_y, self.door_rooms, self.door_locked, self.n_keys, self.key_x,
                   self.key_y, self.key_alive)

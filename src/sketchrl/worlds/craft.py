@@ -64,6 +64,10 @@ class CraftWorld(World):
         self._all_rows = np.arange(n, dtype=np.int64)
         self._bmask = K.border_masks(t.width, t.height, t.border)
         self._pooled = np.zeros((n, K.NB * K.NB), np.int64)
+        # non-empty interior cells of each copy (kept up to date by reset and step)
+        self._objx = np.zeros((n, (t.width - 2) * (t.height - 2)), np.int8)
+        self._objy = np.zeros_like(self._objx)
+        self._nobj = np.zeros(n, np.int32)
         # nonzero entries written into the tracked dense buffer, per copy
         self._written = np.zeros((n, self.max_active), np.int32)
         self._values = np.zeros((n, self.max_active), np.float32)
@@ -78,9 +82,9 @@ class CraftWorld(World):
     # --- simulation -----------------------------------------------------
     def reset(self, mask: np.ndarray, tasks: np.ndarray, states: np.ndarray) -> None:
         k = self._k
-        K.reset_kernel(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
+        K.reset_kernel.on(self.num_envs)(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
                        self.tables.task_treasure, k["treasure_surround"], k["place_kind"], k["place_count"],
-                       self.tables.border, self.tables.start_facing)
+                       self.tables.border, self.tables.start_facing, self._objx, self._objy, self._nobj)
 
     def step(self, actions: np.ndarray, acting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, np.ndarray) or actions.dtype.kind not in "iu":
@@ -91,10 +95,10 @@ class CraftWorld(World):
             raise ValueError(f"expected actions and acting of shape ({self.num_envs},), "
                              f"got {actions.shape} and {acting.shape}")
         k = self._k
-        bad = K.step_kernel(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
+        bad = K.step_kernel.on(self.num_envs)(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
                             k["is_primitive"], k["station_recipes"], k["station_nrec"], k["rec_output"],
                             k["rec_nin"], k["rec_in_kind"], k["rec_in_count"], k["clear_tools"],
-                            k["tool_consumed"])
+                            k["tool_consumed"], self._objx, self._objy, self._nobj)
         if bad:
             wrong = actions[acting & ((actions < 0) | (actions >= len(ACTION_NAMES)))]
             names = ", ".join(f"{i}={a}" for i, a in enumerate(ACTION_NAMES))
@@ -103,7 +107,7 @@ class CraftWorld(World):
         return self._reward, self._terminated
 
     def goal_reached(self, tasks: np.ndarray) -> np.ndarray:
-        K.goal_kernel(tasks, self.inventory, self.tables.task_goal, self._goal)
+        K.goal_kernel.on(self.num_envs)(tasks, self.inventory, self.tables.task_goal, self._goal)
         return self._goal
 
     # --- features ---------------------------------------------------------
@@ -128,13 +132,21 @@ class CraftWorld(World):
         if tracked:
             incremental = out is self._tracked
             self._tracked = out
-            K.dense_kernel(out, rows, incremental, self.grid, self.px, self.py, self.facing, self.inventory,
-                           self._bmask, self._pooled, self._written, self._values, self._nwritten)
+            K.dense_kernel.on(rows.shape[0])(out, rows, incremental, self.grid, self.px, self.py, self.facing, self.inventory,
+                           self._bmask, K.LOWBIT_TABLE, self._objx, self._objy, self._nobj, self._pooled,
+                           self._written, self._values, self._nwritten)
         else:
             if out is self._tracked:
                 self._tracked = None
-            K.dense_kernel(out, rows, False, self.grid, self.px, self.py, self.facing, self.inventory,
-                           self._bmask, self._pooled, self._scratch_idx, self._scratch_val, self._scratch_n)
+            K.dense_kernel.on(rows.shape[0])(out, rows, False, self.grid, self.px, self.py, self.facing, self.inventory,
+                           self._bmask, K.LOWBIT_TABLE, self._objx, self._objy, self._nobj, self._pooled,
+                           self._scratch_idx, self._scratch_val, self._scratch_n)
+
+    def refresh(self, rows: np.ndarray | None = None) -> None:
+        """Call after editing ``grid`` by hand (tests, puzzles): rebuilds the object lists."""
+        mask = np.ones(self.num_envs, bool) if rows is None else np.isin(np.arange(self.num_envs), rows)
+        K.objects_kernel.on(self.num_envs)(mask, self.grid, self._objx, self._objy, self._nobj)
+        self._tracked = None
 
     def forget_feature_buffer(self) -> None:
         """The next :meth:`write_features` rewrites its buffer in full."""
@@ -150,8 +162,9 @@ class CraftWorld(World):
                 f"and counts int32 (M,); got {indices.dtype} {indices.shape}, {values.dtype} {values.shape}, "
                 f"{counts.dtype} {counts.shape}")
         rows = self._rows(rows, m, "indices")
-        K.active_kernel(indices, values, counts, rows, self.grid, self.px, self.py, self.facing,
-                        self.inventory, self._bmask, self._pooled)
+        K.active_kernel.on(rows.shape[0])(indices, values, counts, rows, self.grid, self.px, self.py, self.facing,
+                        self.inventory, self._bmask, K.LOWBIT_TABLE, self._objx, self._objy,
+                        self._nobj, self._pooled)
 
     # --- helpers for solvers, tests and rendering -------------------------
     def faced_cell(self, i: int) -> tuple[int, int]:

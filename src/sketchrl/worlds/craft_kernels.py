@@ -22,10 +22,15 @@ Feature layout (``S`` = number of kind slots, 21 for the built-in file;
 
 from __future__ import annotations
 
+import types
+
 import numba as nb
 import numpy as np
 
 from sketchrl import rng
+
+#: batches smaller than this run on one thread (waking threads costs more than it saves)
+PARALLEL_MIN = 128
 
 VIEW = 5  # small window side
 BIG = 25  # big window side
@@ -37,11 +42,30 @@ _DY = np.array([-1, 1, 0, 0], np.int32)
 
 # de Bruijn sequence for the index of the lowest set bit of a 64-bit mask
 _DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
-_DEBRUIJN_TABLE = np.zeros(64, np.int32)
+LOWBIT_TABLE = np.zeros(64, np.int32)
 for _k in range(64):
-    _DEBRUIJN_TABLE[(((1 << _k) * int(_DEBRUIJN)) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
+    LOWBIT_TABLE[(((1 << _k) * int(_DEBRUIJN)) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
 _S58 = np.uint64(58)
 _M63 = np.uint64(63)
+
+
+class batched:  # noqa: N801 (used as a decorator)
+    """A kernel compiled twice: ``prange`` over copies on all threads, and on one thread.
+
+    ``kernel.on(n)`` picks the variant for a batch of ``n`` copies.
+    """
+
+    def __init__(self, func):
+        self.parallel = nb.njit(cache=True, parallel=True)(func)
+        serial = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial",
+                                    func.__defaults__, func.__closure__)
+        serial.__qualname__ = func.__qualname__ + "_serial"
+        serial.__doc__ = func.__doc__
+        self.serial = nb.njit(cache=True)(serial)
+        self.__doc__ = func.__doc__
+
+    def on(self, n: int):
+        return self.parallel if n >= PARALLEL_MIN else self.serial
 
 
 def feature_size(num_slots: int) -> int:
@@ -78,9 +102,9 @@ def _random_free(states, i, g, width, height):
             return x, y
 
 
-@nb.njit(cache=True, parallel=True)
+@batched
 def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, treasure_surround,
-                 place_kind, place_count, border, start_facing):
+                 place_kind, place_count, border, start_facing, objx, objy, nobj):
     n, width, height = grid.shape
     for i in nb.prange(n):
         if not mask[i]:
@@ -112,11 +136,46 @@ def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, 
         px[i] = x
         py[i] = y
         facing[i] = start_facing
+        _list_objects(i, grid, objx, objy, nobj)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, inline="always")
+def _list_objects(i, grid, objx, objy, nobj):
+    """List copy i's non-empty interior cells (what the pooled features scan)."""
+    _, width, height = grid.shape
+    m = 0
+    for x in range(1, width - 1):
+        for y in range(1, height - 1):
+            if grid[i, x, y] != 0:
+                objx[i, m] = x
+                objy[i, m] = y
+                m += 1
+    nobj[i] = m
+
+
+@batched
+def objects_kernel(mask, grid, objx, objy, nobj):
+    """Rebuild the object lists where ``mask`` (after the grid was edited by hand)."""
+    for i in nb.prange(grid.shape[0]):
+        if mask[i]:
+            _list_objects(i, grid, objx, objy, nobj)
+
+
+@nb.njit(cache=True, inline="always")
+def _empty_cell(i, x, y, grid, objx, objy, nobj):
+    grid[i, x, y] = 0
+    last = nobj[i] - 1
+    for j in range(last + 1):
+        if objx[i, j] == x and objy[i, j] == y:
+            objx[i, j] = objx[i, last]
+            objy[i, j] = objy[i, last]
+            nobj[i] = last
+            break
+
+
+@batched
 def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, station_recipes, station_nrec,
-                rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed):
+                rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed, objx, objy, nobj):
     """Apply actions where ``acting``; returns the number of acting copies with an invalid action."""
     n, width, height = grid.shape
     bad = 0
@@ -146,7 +205,7 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, statio
             continue
         if is_primitive[k]:
             inv[i, k] += 1
-            grid[i, x, y] = 0
+            _empty_cell(i, x, y, grid, objx, objy, nobj)
         elif station_nrec[k] > 0:
             # which recipes' inputs are held at the moment of USE
             ready = np.int64(0)
@@ -177,71 +236,69 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, statio
                 if tool < 0:
                     break
                 if inv[i, tool] > 0:
-                    grid[i, x, y] = 0
+                    _empty_cell(i, x, y, grid, objx, objy, nobj)
                     if tool_consumed[tool]:
                         inv[i, tool] -= 1
                     break
     return bad
 
 
-@nb.njit(cache=True, parallel=True)
+@batched
 def goal_kernel(tasks, inv, task_goal, out):
     for i in nb.prange(tasks.shape[0]):
         out[i] = inv[i, task_goal[tasks[i]]] > 0
 
 
 @nb.njit(cache=True, inline="always")
-def _emit(i, grid, px, py, facing, inv, bmask, pooled, idx, val):
-    """Write copy i's nonzero features (increasing index) into idx/val; return their number."""
+def _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled, idx, val):
+    """Write copy i's nonzero features (increasing index) into idx/val; return their number.
+
+    Writes are branch-free where possible: an entry is always written at
+    position ``n`` and ``n`` advances only when it is a real nonzero.
+    """
     _, width, height = grid.shape
     s = inv.shape[1]
     x0 = px[i]
     y0 = py[i]
     n = 0
-    # 5 x 5 window
+    # 5 x 5 window (cells outside the grid are skipped)
     h = VIEW // 2
-    for wx in range(VIEW):
+    wx_lo = max(0, h - x0)
+    wx_hi = min(VIEW, width - x0 + h)
+    wy_lo = max(0, h - y0)
+    wy_hi = min(VIEW, height - y0 + h)
+    for wx in range(wx_lo, wx_hi):
         x = x0 - h + wx
-        if x < 0 or x >= width:
-            continue
-        for wy in range(VIEW):
-            y = y0 - h + wy
-            if y < 0 or y >= height:
-                continue
-            k = grid[i, x, y]
-            if k != 0:
-                idx[n] = (wx * VIEW + wy) * s + k
-                val[n] = 1.0
-                n += 1
-    # 25 x 25 window pooled in 5 x 5 blocks: kind bits per block
+        for wy in range(wy_lo, wy_hi):
+            k = grid[i, x, y0 - h + wy]
+            idx[n] = (wx * VIEW + wy) * s + k
+            val[n] = 1.0
+            n += k != 0
+    # 25 x 25 window pooled in 5 x 5 blocks: kind bits per block, from the
+    # border ring's bits (precomputed per agent position) and the object list
+    hb = BIG // 2
     for b in range(NB * NB):
         pooled[b] = bmask[x0, y0, b]
-    hb = BIG // 2
-    for x in range(1, width - 1):
-        bx = (x - x0 + hb) // POOL
-        for y in range(1, height - 1):
-            k = grid[i, x, y]
-            if k != 0:
-                by = (y - y0 + hb) // POOL
-                pooled[bx * NB + by] |= np.int64(1) << np.int64(k)
+    for j in range(nobj[i]):
+        x = objx[i, j]
+        y = objy[i, j]
+        pooled[((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL] |= np.int64(1) << np.int64(grid[i, x, y])
     base = VIEW * VIEW * s
     for b in range(NB * NB):
         m = pooled[b]
         while m != 0:
             low = m & (-m)
-            k = _DEBRUIJN_TABLE[((np.uint64(low) * _DEBRUIJN) >> _S58) & _M63]
-            idx[n] = base + b * s + k
+            idx[n] = base + b * s + lowbit[((np.uint64(low) * _DEBRUIJN) >> _S58) & _M63]
             val[n] = 1.0
             n += 1
             m ^= low
     # inventory, facing, constant
     base = 2 * VIEW * VIEW * s
-    for k in range(s):
+    for k in range(1, s):
         c = inv[i, k]
-        if c != 0:
-            idx[n] = base + k
-            val[n] = c
-            n += 1
+        idx[n] = base + k
+        val[n] = c
+        n += c != 0
     idx[n] = base + s + facing[i]
     val[n] = 1.0
     n += 1
@@ -251,8 +308,9 @@ def _emit(i, grid, px, py, facing, inv, bmask, pooled, idx, val):
     return n
 
 
-@nb.njit(cache=True, parallel=True)
-def dense_kernel(out, rows, incremental, grid, px, py, facing, inv, bmask, pooled, written, values, nwritten):
+@batched
+def dense_kernel(out, rows, incremental, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled,
+                 written, values, nwritten):
     """Dense features of copies ``rows`` into ``out``.
 
     ``incremental``: ``out`` is the buffer written last time with ``rows`` = all
@@ -267,17 +325,18 @@ def dense_kernel(out, rows, incremental, grid, px, py, facing, inv, bmask, poole
                 row[written[i, m]] = 0.0
         else:
             row[:] = 0.0
-        n = _emit(i, grid, px, py, facing, inv, bmask, pooled[i], written[i], values[i])
+        n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], written[i], values[i])
         for m in range(n):
             row[written[i, m]] = values[i, m]
         nwritten[i] = n
 
 
-@nb.njit(cache=True, parallel=True)
-def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, bmask, pooled):
+@batched
+def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj,
+                  pooled):
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
-        n = _emit(i, grid, px, py, facing, inv, bmask, pooled[i], indices[j], vals[j])
+        n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], indices[j], vals[j])
         counts[j] = n
         for m in range(n, indices.shape[1]):
             indices[j, m] = 0

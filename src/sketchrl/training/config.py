@@ -18,6 +18,7 @@ from typing import Any
 
 CRITICS = ("state+task", "state", "task", "none")
 CURRICULA = ("length+weight", "length", "weight", "none")
+UPDATES = ("ac", "ppo")
 
 
 def _f(default: Any, help: str, **kw: Any) -> Any:
@@ -49,6 +50,11 @@ class TrainConfig:
     critic_coef: float = _f(1.0, "weight of the critic's squared error")
     grad_clip: float = _f(1.0, "global gradient-norm clip (0 = none)")
     batch_transitions: int = _f(2000, "D: transitions (of completed episodes) per update")
+    update: str = _f("ac", "update rule: ac (the paper's actor-critic) or ppo (clipped surrogate + GAE; continuous worlds only)", choices=UPDATES)
+    gae_lambda: float = _f(0.95, "ppo: lambda of the GAE advantages")
+    ppo_epochs: int = _f(4, "ppo: passes over each batch")
+    ppo_minibatches: int = _f(4, "ppo: minibatches per pass")
+    ppo_clip: float = _f(0.2, "ppo: clip range of the probability ratio")
     # --- curriculum
     curriculum: str = _f("length+weight", "curriculum: length+weight, length (uniform weights), weight (all tasks, weighted), none", choices=CURRICULA)
     updates_per_round: int = _f(500, "updates per curriculum round (one metrics row and checkpoint per round)")
@@ -74,7 +80,7 @@ class TrainConfig:
                 raise ValueError(f"config: --{name.replace('_', '-')} {rule}, got {getattr(self, name)!r}")
 
         for name in ("hidden", "batch_transitions", "updates_per_round", "episodes", "num_envs",
-                     "max_steps", "max_subtask_steps", "threads"):
+                     "max_steps", "max_subtask_steps", "threads", "ppo_epochs", "ppo_minibatches"):
             value = getattr(self, name)
             if value is None and name in ("max_steps", "max_subtask_steps"):
                 continue
@@ -91,6 +97,9 @@ class TrainConfig:
         need(self.l_max_start >= 1, "l_max_start", "must be >= 1")
         need(self.critic in CRITICS, "critic", f"must be one of {', '.join(CRITICS)}")
         need(self.curriculum in CURRICULA, "curriculum", f"must be one of {', '.join(CURRICULA)}")
+        need(self.update in UPDATES, "update", f"must be one of {', '.join(UPDATES)}")
+        need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
+        need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
         need(self.tasks is None or len(self.tasks) > 0, "tasks", "must list at least one task")
         return self
 

@@ -167,6 +167,9 @@ class CliffWorld(World):
         self.goal_id = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_GEOM, "goal")
         self.torso_id = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self.nq, self.nv, self.nu = base.nq, base.nv, base.nu
+        #: the torque controls, named by their joints (continuous: STOP is not among them)
+        self.action_names = tuple(mujoco.mj_id2name(base, mujoco.mjtObj.mjOBJ_JOINT, int(j))
+                                  for j in base.actuator_trnid[:, 0])
         self.qpos0 = base.qpos0.copy()
         self.top = cfg.path_height
         self.feature_size = cliff_path.feature_size(self.nq, self.nv, cfg.lookahead_points)

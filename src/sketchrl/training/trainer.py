@@ -13,6 +13,7 @@ The run folder's format is documented in :mod:`sketchrl.training.runs`.
 from __future__ import annotations
 
 import json
+import os
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -98,7 +99,7 @@ class Trainer:
         if d.exists() and any(d.iterdir()):
             raise FileExistsError(f"{d}: the run folder exists and is not empty (use --resume {d} to continue it)")
         d.mkdir(parents=True, exist_ok=True)
-        (d / runs.CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
+        save_config(self.config, d)
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -206,6 +207,12 @@ class Trainer:
         return row
 
 
+def save_config(config: TrainConfig, run_dir: Path) -> None:
+    tmp = run_dir / (runs.CONFIG + ".tmp")
+    tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    os.replace(tmp, run_dir / runs.CONFIG)
+
+
 def train(config: TrainConfig, out: Path | str | None = None) -> Trainer:
     """Start a new run (in ``out`` or ``runs/<world>__<agent>__<seed>__<time>``) and train it."""
     trainer = Trainer(config, out if out is not None else default_run_dir(config))
@@ -230,6 +237,22 @@ def resume(run_dir: Path | str, overrides: dict[str, Any] | None = None) -> Trai
     config = load_run_config(run_dir, overrides)
     trainer = Trainer(config, run_dir, resume=True)
     if overrides and "episodes" in overrides:
-        (Path(run_dir) / runs.CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+        save_config(config, Path(run_dir))
     trainer.train()
     return trainer
+
+
+def summary(trainer: Trainer) -> str:
+    """The last round's per-task training rewards, as a small table."""
+    rows = runs.read_metrics(trainer.run_dir)
+    if not rows:
+        return "no rounds finished"
+    last = rows[-1]
+    width = max(len(k) for k in last["task_reward"])
+    lines = [f"after {last['episodes']} episodes, {last['updates']} updates, {last['wall_seconds']:.0f} s "
+             f"(last round {last['episodes_per_second']:.0f} episodes/s); l_max {last['l_max']}",
+             f"{'task':<{width}}  training reward (last round)"]
+    for name, r in last["task_reward"].items():
+        lines.append(f"{name:<{width}}  {'-' if r is None else f'{r:.3f}'}")
+    lines.append(f"{'mean (undrawn = 0)':<{width}}  {last['mean_reward']:.3f}")
+    return "\n".join(lines)

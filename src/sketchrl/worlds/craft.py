@@ -34,8 +34,6 @@ from sketchrl.worlds import craft_kernels as K
 from sketchrl.worlds.base import World
 from sketchrl.worlds.craft_tables import ACTION_NAMES, MOVES, CraftTables, load_craft_tables
 
-ARROWS = ("v", "^", "<", ">")
-
 
 class CraftWorld(World):
     """``num_envs`` copies of the crafting world."""

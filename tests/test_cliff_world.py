@@ -231,13 +231,13 @@ def test_reward_weights_are_constructor_arguments():
 
 
 def test_bad_world_file_names_the_key(tmp_path):
-    assert read_toml(load_world_spec("cliff").path)["cliff"]["integrator"] == "RK4"
+    assert read_toml(load_world_spec("cliff").path)["cliff"]["integrator"] == "Euler"
     text = load_world_spec("cliff").path.read_text().replace("N = [0.0, 1.0]", "N = [0.0]")
     bad = tmp_path / "cliff.toml"
     bad.write_text(text)
     with pytest.raises(WorldFileError, match=r"cliff\.directions\.N"):
         make_world("cliff", 1, world_file=str(bad))
-    bad.write_text(load_world_spec("cliff").path.read_text().replace('integrator = "RK4"', 'integrator = "leapfrog"'))
+    bad.write_text(load_world_spec("cliff").path.read_text().replace('integrator = "Euler"', 'integrator = "leapfrog"'))
     with pytest.raises(WorldFileError, match=r"cliff\.integrator"):
         make_world("cliff", 1, world_file=str(bad))
 

@@ -25,7 +25,7 @@ def solve_all(task: str, n: int, seed: int) -> tuple[np.ndarray, int, int]:
     forced = 0
     uses = 0
     while not done.all():
-        actions = solver.act().copy()
+        actions = solver.act()
         uses += int(np.sum((actions == USE) & ~done))
         r = env.step(actions, active=~done)
         returns += r.reward
@@ -84,3 +84,20 @@ def test_solver_rejects_other_worlds_settings():
     env = make_sketch_env("maze", 1, collapse_sketches=True)
     with pytest.raises(ValueError, match="collapses"):
         MazeSolver(env)
+
+
+def test_act_on_some_rows_gives_stop_elsewhere_and_replans_after_restart():
+    env = make_sketch_env("maze", 3, tasks=["room 6"])
+    env.reset(seed=4)
+    solver = MazeSolver(env)
+    first = solver.act(rows=[1])
+    assert first[0] == STOP and first[2] == STOP and first[1] != STOP
+    env.step(first, active=np.array([False, True, False]))
+    env.restart(np.array([False, True, False]))  # a new maze under the old plan
+    done = np.zeros(3, bool)
+    total = np.zeros(3)
+    while not done.all():
+        r = env.step(solver.act(), active=~done)
+        total += r.reward
+        done |= r.terminated | r.truncated
+    assert total.tolist() == [1.0, 1.0, 1.0]

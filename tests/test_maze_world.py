@@ -344,9 +344,11 @@ def test_rgb_picture_shows_the_board():
     colours = world.config.colours
     tile = image.shape[0] // h
     x, y = world.pos[0]
-    # the agent's tile (rows count down from the top: y up)
-    assert tuple(image[(h - 1 - y) * tile, x * tile]) == colours["agent"]
-    assert tuple(image[0, 0]) == colours["wall"]
+    # the agent's tile (rows count down from the top: y up), away from grid lines and its letter
+    assert tuple(image[(h - 1 - y) * tile + 2, x * tile + 2]) == colours["agent"]
+    assert tuple(image[2, 2]) == colours["wall"]
+    gx, gy = world.goal_room[0] * world.config.room_size + 1
+    assert tuple(image[(h - 1 - gy) * tile + 2, gx * tile + 2]) == colours["goal"]
 
 
 # --- bad world files ---------------------------------------------------------------------

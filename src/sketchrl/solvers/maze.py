@@ -16,12 +16,12 @@ plans per copy in Python, once per subtask.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.worlds.maze import (
-    ACTION_NAMES,
     LOCKED_DOOR,
     MOVE_NAMES,
     OPEN_DOOR,
@@ -115,10 +115,9 @@ class MazeSolver:
             raise ValueError("MazeSolver follows sketches; the env collapses them")
         self.env = env
         self.world: MazeWorld = env.world
-        self.stop = len(ACTION_NAMES)
+        self.stop = env.stop_action
         self._plans: list[deque[int]] = [deque() for _ in range(env.num_envs)]
         self._expect: list[tuple[int, int, int] | None] = [None] * env.num_envs
-        self._actions = np.zeros(env.num_envs, np.int64)
 
     def target_room(self, i: int) -> Cell:
         """The room copy ``i``'s current subtask should end in (a room of the task's walk)."""
@@ -129,19 +128,25 @@ class MazeSolver:
             x, y = x + dx, y + dy
         return x, y
 
-    def act(self) -> np.ndarray:
-        """One action per copy (owned by the solver; copy it to keep it)."""
+    def act(self, rows: Sequence[int] | None = None) -> np.ndarray:
+        """One action per copy (int64 (N,)) from the env's current state; copies not in ``rows`` get STOP."""
         env = self.env
-        for i in range(env.num_envs):
+        actions = np.full(env.num_envs, self.stop, np.int64)
+        for i in range(env.num_envs) if rows is None else rows:
             here = (int(env.t[i]), int(self.world.pos[i, 0]), int(self.world.pos[i, 1]))
+            # a plan belongs to one subtask of one episode: replan when a subtask starts or the
+            # agent is not where the plan expected it
             if env.sub_steps[i] == 0 or self._expect[i] != here or not self._plans[i]:
-                self._plans[i] = deque(plan_to_room(self.world, i, self.target_room(i)))
-                self._plans[i].append(self.stop)
+                self._plans[i] = self.plan(i)
             a = self._plans[i].popleft()
-            self._actions[i] = a
+            actions[i] = a
             x, y = here[1], here[2]
             if a < len(MOVE_NAMES):
                 dx, dy = self.world.config.moves[MOVE_NAMES[a]]
                 x, y = x + dx, y + dy
             self._expect[i] = (here[0] + 1, x, y)
-        return self._actions
+        return actions
+
+    def plan(self, i: int) -> deque[int]:
+        """Actions that carry out copy ``i``'s current subtask, ending with STOP."""
+        return deque([*plan_to_room(self.world, i, self.target_room(i)), self.stop])

@@ -6,8 +6,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sketchrl.rendering import text_grid, tile_image
+
 if TYPE_CHECKING:
     from sketchrl.worlds.maze import MazeWorld
+
+#: tiles drawn with their glyph on the RGB picture (the rest read by colour)
+LETTERED = ("key", "agent")
 
 
 def tile_grid(world: MazeWorld, i: int) -> np.ndarray:
@@ -29,25 +34,26 @@ def tile_grid(world: MazeWorld, i: int) -> np.ndarray:
 
 
 def maze_ansi(world: MazeWorld, i: int) -> str:
-    """Rows top (largest y) first, two characters per cell, then a legend and the state."""
+    """Rows top (largest y) first, each cell's glyph twice (cells look square), a legend, the state."""
     glyphs = world.config.glyphs
     tiles = tile_grid(world, i)
-    lines = ["".join(glyphs[t] * 2 for t in tiles[:, y]) for y in range(tiles.shape[1] - 1, -1, -1)]
-    legend = "  ".join(f"{glyphs[t] * 2} {t.replace('_', ' ')}" for t in ("agent", "key", "locked_door",
-                                                                       "open_door", "goal", "wall"))
+    doubled = np.vectorize(lambda t: glyphs[t] * 2, otypes=[object])(tiles)
+    lines = text_grid(doubled, sep="")
+    legend = "  ".join(f"{glyphs[t] * 2} {t.replace('_', ' ')}"
+                       for t in ("agent", "key", "locked_door", "open_door", "goal", "wall"))
     x, y = (int(v) for v in world.pos[i])
-    lines.append(legend)
+    lines.append(f"legend: {legend}")
     lines.append(f"agent ({x}, {y}) in room {world.room_of(x, y)}   start room "
                  f"{tuple(int(v) for v in world.start_room[i])}   goal room "
                  f"{tuple(int(v) for v in world.goal_room[i])}   keys left {len(world.keys(i))}")
     return "\n".join(lines)
 
 
-def maze_rgb(world: MazeWorld, i: int, tile_px: int = 8) -> np.ndarray:
-    """(H * tile_px, W * tile_px, 3) uint8 picture, top row = largest y."""
-    colours = world.config.colours
+def maze_rgb(world: MazeWorld, i: int, tile: int = 16) -> np.ndarray:
+    """(H * tile, W * tile, 3) uint8 picture, top row = largest y; keys and the agent lettered."""
+    cfg = world.config
     tiles = tile_grid(world, i)
-    palette = {t: np.array(c, np.uint8) for t, c in colours.items()}
-    image = np.stack([[palette[t] for t in col] for col in tiles])  # (W, H, 3)
-    image = image.transpose(1, 0, 2)[::-1]  # (H, W, 3), y up
-    return np.ascontiguousarray(np.repeat(np.repeat(image, tile_px, axis=0), tile_px, axis=1))
+    palette = {t: np.array(c, np.uint8) for t, c in cfg.colours.items()}
+    colours = np.stack([[palette[t] for t in column] for column in tiles])  # (W, H, 3)
+    letters = np.vectorize(lambda t: cfg.glyphs[t] if t in LETTERED else "", otypes=[object])(tiles)
+    return tile_image(colours, letters, tile)

@@ -75,7 +75,8 @@ class CraftWorld(World):
         self._scratch_val = np.zeros((n, self.max_active), np.float32)
         self._scratch_n = np.zeros(n, np.int32)
         self._tracked: np.ndarray | None = None
-        self.feature_high = float("inf")
+        # inventory counts never exceed the primitives picked up (recipes use >= 1 input per output)
+        self.feature_high = float(max(1, (t.width - 2) * (t.height - 2)))
 
     # --- simulation -----------------------------------------------------
     def reset(self, mask: np.ndarray, tasks: np.ndarray, states: np.ndarray) -> None:

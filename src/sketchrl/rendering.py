@@ -108,6 +108,7 @@ def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0) 
     try:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
                        duration=max(1, int(1000 / fps)), loop=0)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -36,9 +36,10 @@ Per-step world reward, its parts (:meth:`CliffWorld.reward_parts`)::
     fall     = fall_penalty if fallen (and the episode ends)
 
 Constants (constructor arguments; ``make_world("cliff", n, progress_weight=2)``):
-``progress_weight`` 1.0 per metre, ``control_weight`` 0.025 (Ant-v5's 0.5 per
-unit of forward velocity = per 0.05 m), ``alive_weight`` 0.0,
-``fall_penalty`` -2.0, ``goal_reward`` 5.0 (about the progress of a whole
+``progress_weight`` 1.0 per metre, ``control_weight`` 0.005 (a fifth of
+Ant-v5's ratio: without Ant-v5's +1 per step for staying up, its torque cost
+would make an early STOP the best a beginner can do), ``alive_weight`` 0.0,
+``fall_penalty`` -1.0, ``goal_reward`` 5.0 (about the progress of a whole
 two-segment path). Geometry and physics constants are world-file data
 (``[cliff]`` in ``cliff.toml``).
 
@@ -138,9 +139,9 @@ class CliffWorld(World):
         spec: WorldSpec,
         num_envs: int,
         progress_weight: float = 1.0,
-        control_weight: float = 0.025,
+        control_weight: float = 0.005,
         alive_weight: float = 0.0,
-        fall_penalty: float = -2.0,
+        fall_penalty: float = -1.0,
         goal_reward: float = 5.0,
         num_threads: int | None = None,
         render_size: tuple[int, int] = (240, 320),

@@ -36,11 +36,14 @@ Per-step world reward, its parts (:meth:`CliffWorld.reward_parts`)::
     fall     = fall_penalty if fallen (and the episode ends)
 
 Constants (constructor arguments; ``make_world("cliff", n, progress_weight=2)``):
-``progress_weight`` 1.0 per metre, ``control_weight`` 0.005 (a fifth of
-Ant-v5's ratio: without Ant-v5's +1 per step for staying up, its torque cost
-would make an early STOP the best a beginner can do), ``alive_weight`` 0.0,
-``fall_penalty`` -1.0, ``goal_reward`` 5.0 (about the progress of a whole
-two-segment path). Geometry and physics constants are world-file data
+``progress_weight`` 1.0 per metre, ``alive_weight`` 0.05 per step (Ant-v5's
++1 per step for staying up, in our units: Ant-v5 pays 1 per unit of forward
+velocity, i.e. 20 per metre at 0.05 s a step), ``control_weight`` 0.005 (a
+fifth of Ant-v5's scaled 0.025), ``fall_penalty`` -1.0, ``goal_reward`` 5.0
+(about the progress of a whole two-segment path). Why an alive bonus: STOP
+ends a one-segment episode, so when a beginner's expected return is negative
+(falls, torque cost) the policy learns to STOP at once and never walks -- a
+PPO run with ``alive_weight`` 0 did exactly that within 120k steps. Geometry and physics constants are world-file data
 (``[cliff]`` in ``cliff.toml``).
 
 Features (fixed size, 46 for the ant; all in the robot's frame where it
@@ -140,7 +143,7 @@ class CliffWorld(World):
         num_envs: int,
         progress_weight: float = 1.0,
         control_weight: float = 0.005,
-        alive_weight: float = 0.0,
+        alive_weight: float = 0.05,
         fall_penalty: float = -1.0,
         goal_reward: float = 5.0,
         num_threads: int | None = None,

@@ -142,3 +142,11 @@ def test_sampler_batches_complete_episodes_with_their_returns():
     forced = ~batch.actor_mask
     assert torch.all(batch.action[forced] == 0)  # a forced STOP is one the policy did not choose
     assert forced.any()  # 20-step subtasks with STOP at p ~ 0.05 get forced sometimes
+
+
+def test_act_greedy_takes_the_means_and_the_likelier_stop():
+    params = torch.tensor([[0.3, -0.2, 0.0, 0.0, 2.0], [0.1, 0.4, 0.0, 0.0, -2.0]])
+    a = gauss.act(params, torch.Generator().manual_seed(0), greedy=True)
+    assert np.allclose(a["control"], [[0.3, -0.2], [0.1, 0.4]]) and a["stop"].tolist() == [1, 0]
+    s = gauss.act(params, torch.Generator().manual_seed(0))
+    assert s["control"].shape == (2, 2) and s["stop"].dtype == np.int64

@@ -18,13 +18,14 @@ the first layer of every symbol at once (``x @ W1`` with W1 of shape
 
 :meth:`GaussianModularAgent.forward_policy` returns the distribution
 parameters packed as (B, 2A + 1): ``[mean | log_std | stop logit]``;
-:func:`split`, :func:`sample`, :func:`log_prob` and :func:`entropy` read them.
+:func:`split`, :func:`sample`, :func:`act`, :func:`log_prob` and :func:`entropy` read them.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -127,3 +128,15 @@ def entropy(params: torch.Tensor) -> torch.Tensor:
     bern = nn.functional.binary_cross_entropy_with_logits(logit, p, reduction="none")
     gauss = (log_std + 0.5 * (1 + LOG_2PI)).sum(1)
     return bern + (1 - p) * gauss
+
+
+def act(params: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> dict[str, np.ndarray]:
+    """The env action ``{"control": (B, A) float32, "stop": (B,) int64}`` for packed parameters.
+
+    ``greedy``: the Gaussian means, and STOP where its probability exceeds 1/2.
+    """
+    if greedy:
+        mean, _, logit = split(params)
+        return {"control": mean.numpy().copy(), "stop": (logit > 0).to(torch.int64).numpy()}
+    control, stop = sample(params, generator)
+    return {"control": control.numpy(), "stop": stop.numpy()}

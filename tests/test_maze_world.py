@@ -336,19 +336,28 @@ def test_gymnasium_env_and_native_vector_env():
     assert reward.shape == (7,)
 
 
-def test_rgb_picture_shows_the_board():
-    world, _ = world_for(1)
+def test_rgb_picture_shows_the_board_at_one_size_for_all_boards():
+    world, _ = world_for(40)
+    shapes = {world.render_rgb(i).shape for i in range(40)}
+    assert len({tuple(b) for b in world.board_size}) > 1 and len(shapes) == 1
     image = world.render_rgb(0)
-    w, h = world.board_size[0]
-    assert image.dtype == np.uint8 and image.shape[2] == 3 and image.shape[1] // w == image.shape[0] // h
+    max_w, max_h = world.max_board
+    tile = image.shape[0] // max_h
+    assert image.dtype == np.uint8 and image.shape == (max_h * tile, max_w * tile, 3)
+    w, h = (int(v) for v in world.board_size[0])
+    top, left = (max_h - h) // 2 * tile, (max_w - w) // 2 * tile
     colours = world.config.colours
-    tile = image.shape[0] // h
+
+    def at(x, y):  # a pixel inside cell (x, y), away from grid lines and letters; rows count down
+        return tuple(image[top + (h - 1 - y) * tile + 2, left + x * tile + 2])
+
     x, y = world.pos[0]
-    # the agent's tile (rows count down from the top: y up), away from grid lines and its letter
-    assert tuple(image[(h - 1 - y) * tile + 2, x * tile + 2]) == colours["agent"]
-    assert tuple(image[2, 2]) == colours["wall"]
+    assert at(x, y) == colours["agent"]
+    assert at(0, 0) == colours["wall"]
     gx, gy = world.goal_room[0] * world.config.room_size + 1
-    assert tuple(image[(h - 1 - gy) * tile + 2, gx * tile + 2]) == colours["goal"]
+    assert at(gx, gy) == colours["goal"]
+    fx, fy = world.start_room[0] * world.config.room_size + 1
+    assert at(fx, fy) in (colours["floor"], colours["key"])
 
 
 # --- bad world files ---------------------------------------------------------------------

@@ -50,10 +50,23 @@ def maze_ansi(world: MazeWorld, i: int) -> str:
 
 
 def maze_rgb(world: MazeWorld, i: int, tile: int = 16) -> np.ndarray:
-    """(H * tile, W * tile, 3) uint8 picture, top row = largest y; keys and the agent lettered."""
+    """Picture of copy ``i``, top row = largest y; keys and the agent lettered.
+
+    Boards differ in size from episode to episode; every picture of a world has
+    the size of its largest board, ``(max_h * tile, max_w * tile, 3)`` uint8,
+    the board centred on a wall-coloured background (so videos and GIFs keep
+    one frame size).
+    """
     cfg = world.config
     tiles = tile_grid(world, i)
     palette = {t: np.array(c, np.uint8) for t, c in cfg.colours.items()}
     colours = np.stack([[palette[t] for t in column] for column in tiles])  # (W, H, 3)
     letters = np.vectorize(lambda t: cfg.glyphs[t] if t in LETTERED else "", otypes=[object])(tiles)
-    return tile_image(colours, letters, tile)
+    board = tile_image(colours, letters, tile)
+    max_w, max_h = world.max_board
+    image = np.empty((max_h * tile, max_w * tile, 3), np.uint8)
+    image[:] = palette["wall"]
+    top = (image.shape[0] - board.shape[0]) // 2
+    left = (image.shape[1] - board.shape[1]) // 2
+    image[top:top + board.shape[0], left:left + board.shape[1]] = board
+    return image

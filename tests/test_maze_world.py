@@ -369,6 +369,8 @@ def test_rgb_picture_shows_the_board_at_one_size_for_all_boards():
         (lambda d: d["world"].update(symbols=["left", "right", "up", "down", "jump"]), "world.symbols",
          "'jump' is not a direction"),
         (lambda d: d["tasks"][0].update(sketch=["left", "north"]), "sketch", "'north' is not defined"),
+        (lambda d: (d["world"].pop("symbols"), d["tasks"][2].update(sketch=["left", "north"])),
+         "tasks[2] ('room 3').sketch", "'north' is not a direction"),
         (lambda d: d["maze"].update(key_probability=1.5), "maze.key_probability", "probability"),
         (lambda d: d["maze"].update(extra_door_key_probability="half"), "maze.extra_door_key_probability",
          "expected int or float"),

@@ -136,7 +136,10 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
             raise WorldFileError(path, "maze.moves", f"missing {name!r}, the move of action {name.upper()}")
     for symbol in spec.symbols:
         if symbol not in moves:
-            raise WorldFileError(path, "world.symbols",
+            users = [k for k, t in enumerate(spec.tasks) if symbol in t.sketch]
+            key = (f"tasks[{users[0]}] ({spec.tasks[users[0]].name!r}).sketch" if users
+                   else "world.symbols")
+            raise WorldFileError(path, key,
                                  f"symbol {symbol!r} is not a direction of [maze.moves] ({', '.join(moves)})")
 
     directions = require(table, "extra_door_directions", list, path, where)

@@ -81,7 +81,7 @@ class CraftWorld(World):
     # --- simulation -----------------------------------------------------
     def reset(self, mask: np.ndarray, tasks: np.ndarray, states: np.ndarray) -> None:
         k = self._k
-        K.reset_kernel.on(self.num_envs)(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
+        K.reset_kernel.serial(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
                        self.tables.task_treasure, k["treasure_surround"], k["place_kind"], k["place_count"],
                        self.tables.border, self.tables.start_facing, self._objx, self._objy, self._nobj)
 
@@ -94,7 +94,7 @@ class CraftWorld(World):
             raise ValueError(f"expected actions and acting of shape ({self.num_envs},), "
                              f"got {actions.shape} and {acting.shape}")
         k = self._k
-        bad = K.step_kernel.on(self.num_envs)(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
+        bad = K.step_kernel.serial(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
                             k["is_primitive"], k["station_recipes"], k["station_nrec"], k["rec_output"],
                             k["rec_nin"], k["rec_in_kind"], k["rec_in_count"], k["clear_tools"],
                             k["tool_consumed"], self._objx, self._objy, self._nobj)
@@ -106,7 +106,7 @@ class CraftWorld(World):
         return self._reward, self._terminated
 
     def goal_reached(self, tasks: np.ndarray) -> np.ndarray:
-        K.goal_kernel.on(self.num_envs)(tasks, self.inventory, self.tables.task_goal, self._goal)
+        K.goal_kernel.serial(tasks, self.inventory, self.tables.task_goal, self._goal)
         return self._goal
 
     # --- features ---------------------------------------------------------
@@ -144,7 +144,7 @@ class CraftWorld(World):
     def refresh(self, rows: np.ndarray | None = None) -> None:
         """Call after editing ``grid`` by hand (tests, puzzles): rebuilds the object lists."""
         mask = np.ones(self.num_envs, bool) if rows is None else np.isin(np.arange(self.num_envs), rows)
-        K.objects_kernel.on(self.num_envs)(mask, self.grid, self._objx, self._objy, self._nobj)
+        K.objects_kernel.serial(mask, self.grid, self._objx, self._objy, self._nobj)
         self._tracked = None
 
     def forget_feature_buffer(self) -> None:

@@ -29,7 +29,10 @@ import numpy as np
 
 from sketchrl import rng
 
-#: batches smaller than this run on one thread (waking threads costs more than it saves)
+#: batches smaller than this run on one thread (waking threads costs more than it saves).
+#: Only the feature kernels use threads at all: per copy, a step costs ~10 ns and a
+#: reset ~0.3 us against ~250 ns of features, and every parallel call waits for all
+#: threads to be scheduled, which on a loaded machine costs milliseconds.
 PARALLEL_MIN = 128
 
 VIEW = 5  # small window side

@@ -1,0 +1,111 @@
+"""``sketchrl bench WORLD``: env-steps/s of a batched world with features, through ``gymnasium.make_vec``.
+
+Each measurement builds ``gymnasium.make_vec(id, num_envs=N, copy=False)``,
+pre-generates random valid actions (STOP included), warms up (compiles), then
+steps for about ``--seconds`` and reports N * steps / elapsed. Run from a
+checkout, ``sketchrl bench craft`` also times the plain per-environment
+Python/NumPy reference in ``benchmarks/reference_craft.py`` and prints the
+ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import importlib.util
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HELP = "Measure env-steps/s of a world."
+REFERENCE = Path("benchmarks") / "reference_craft.py"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("world", nargs="?", default="craft", help="world (default craft)")
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 100, 2000], metavar="N",
+                        help="batch sizes to time (default 1 100 2000)")
+    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement (default 3)")
+    parser.add_argument("--reference-envs", type=int, default=100,
+                        help="envs of the Python reference (craft, from a checkout; 0 = skip; default 100)")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def measure(world: str, num_envs: int, seconds: float = 3.0, seed: int = 0) -> float:
+    """Env-steps/s of ``gymnasium.make_vec`` for ``world`` with ``num_envs`` copies."""
+    import gymnasium as gym
+
+    import sketchrl  # noqa: F401  (registers the envs)
+    from sketchrl.env import GYM_IDS
+
+    env = gym.make_vec(GYM_IDS[world], num_envs=num_envs, copy=False)
+    env.reset(seed=seed)
+    space = env.single_action_space
+    if not isinstance(space, gym.spaces.Discrete):
+        raise ValueError(f"bench times discrete worlds; {world} has {space}")
+    actions = np.random.default_rng(seed).integers(0, space.n, size=(256, num_envs))
+    for k in range(20):  # compile and warm caches
+        env.step(actions[k])
+    steps, start = 0, time.perf_counter()
+    deadline = start + seconds
+    while True:
+        for k in range(32):
+            env.step(actions[(steps + k) % 256])
+        steps += 32
+        now = time.perf_counter()
+        if now >= deadline:
+            break
+    env.close()
+    return num_envs * steps / (now - start)
+
+
+def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0, path: Path = REFERENCE) -> float:
+    """Env-steps/s of the per-environment Python reference (``benchmarks/reference_craft.py``)."""
+    spec = importlib.util.spec_from_file_location("reference_craft", path)
+    if spec is None or spec.loader is None:
+        raise FileNotFoundError(f"no reference implementation at {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    envs = [module.ReferenceCraftEnv(seed + i) for i in range(num_envs)]
+    actions = np.random.default_rng(seed).integers(0, 6, size=(256, num_envs)).tolist()
+    steps, start = 0, time.perf_counter()
+    while True:
+        row = actions[steps % 256]
+        for env, a in zip(envs, row, strict=True):
+            env.step(a)
+        steps += 1
+        now = time.perf_counter()
+        if now - start >= seconds:
+            break
+    return num_envs * steps / (now - start)
+
+
+def machine() -> str:
+    return f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), Python {platform.python_version()}"
+
+
+def run(args: argparse.Namespace) -> int:
+    import numba
+
+    from sketchrl.env import GYM_IDS
+
+    if args.world not in GYM_IDS:
+        print(f"unknown world {args.world!r}; known worlds: {', '.join(GYM_IDS)}", file=sys.stderr)
+        return 2
+    print(f"{args.world}: env-steps/s with float32 features, gymnasium.make_vec(copy=False), random actions;"
+          f" {machine()}, numba threads {numba.get_num_threads()}, {dt.date.today()}")
+    print(f"{'num_envs':>10} {'steps/s':>14}")
+    results = {}
+    for n in args.num_envs:
+        results[n] = measure(args.world, n, args.seconds, args.seed)
+        print(f"{n:>10} {results[n]:>14,.0f}", flush=True)
+    if args.world == "craft" and args.reference_envs and REFERENCE.exists():
+        ref = measure_reference(args.reference_envs, args.seconds, args.seed)
+        best = max(results, key=results.get)
+        print(f"{'reference':>10} {ref:>14,.0f}   (plain Python/NumPy per env, {args.reference_envs} envs)")
+        print(f"ratio ours (N={best}) / reference: {results[best] / ref:,.0f}x")
+    return 0

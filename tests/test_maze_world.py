@@ -224,15 +224,17 @@ def test_copies_not_acting_do_not_move():
     assert world.pos.tolist() == [[3, 4], [3, 3]]
 
 
-def test_goal_is_a_floor_cell_of_the_goal_room_not_its_doorway():
+def test_goal_room_of_a_cell_is_floor_division_so_its_left_doorway_counts():
     world = make_world("maze", 1)
-    two_by_two(world, pos=(6, 3))  # in the doorway between (0, 0) and the goal room (1, 0)
+    two_by_two(world, pos=(5, 3))  # last floor cell of room (0, 0), next to the door into goal room (1, 0)
     world.door_locked[0] = False
     tasks = np.zeros(1, np.int64)
     assert not world.goal_reached(tasks)[0]
+    act(world, [RIGHT])  # the doorway (6, 3) belongs to room (1, 0)
+    assert tuple(world.pos[0]) == (6, 3) and world.goal_reached(tasks)[0]
     act(world, [RIGHT])
     assert world.goal_reached(tasks)[0]
-    for a in (RIGHT, RIGHT, UP, UP, UP):  # into the doorway (9, 6) of the room above
+    for a in (RIGHT, RIGHT, UP, UP, UP):  # into the doorway (9, 6): room (1, 1), not the goal
         act(world, [a])
     assert tuple(world.pos[0]) == (9, 6) and not world.goal_reached(tasks)[0]
 

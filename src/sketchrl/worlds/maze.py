@@ -38,8 +38,10 @@ Conventions
   its own room. For this, an agent standing in a doorway is in the room to
   the right of a door in a vertical wall and above a door in a horizontal
   wall (its room is ``(x // S, y // S)``).
-* Goal: the agent is inside the goal room, on one of its floor cells (a
-  doorway in the goal room's wall does not count).
+* Goal: the agent is in the goal room, by the same rule as for sensing: the
+  room of cell ``(x, y)`` is ``(x // S, y // S)``, so a doorway in the goal
+  room's left or lower wall counts (as in the authors' code, where reaching
+  the door of the next room to the right or above already completes a move).
 
 All randomness of copy ``i`` comes from ``states[i]`` (:mod:`sketchrl.rng`), so
 a batch seeded ``s, s+1, ...`` builds, copy for copy, the mazes of single
@@ -361,7 +363,7 @@ def _in_goal(size, pos, goal, out):
     for i in range(pos.shape[0]):
         x = pos[i, 0] - size * goal[i, 0]
         y = pos[i, 1] - size * goal[i, 1]
-        out[i] = 0 < x < size and 0 < y < size
+        out[i] = 0 <= x < size and 0 <= y < size
 
 
 # --- the world ---------------------------------------------------------------------

@@ -202,6 +202,7 @@ class CliffWorld(World):
         self._goal = np.zeros(n, bool)
         self._all_rows = np.arange(n)
         self._pool: ThreadPoolExecutor | None = None
+        self._control_space: gym.spaces.Box | None = None
         self._renderer: Any = None
         reset_all = np.ones(n, bool)
         self.reset(reset_all, np.zeros(n, np.int32), np.arange(n, dtype=np.uint64))
@@ -307,7 +308,10 @@ class CliffWorld(World):
 
     # --- spaces -------------------------------------------------------------
     def control_space(self) -> gym.Space:
-        return gym.spaces.Box(-1.0, 1.0, (self.nu,), np.float32)
+        # built once: the sketch layer asks for it on every step
+        if self._control_space is None:
+            self._control_space = gym.spaces.Box(-1.0, 1.0, (self.nu,), np.float32)
+        return self._control_space
 
     # --- rendering ------------------------------------------------------------
     def render_ansi(self, i: int) -> str:

@@ -32,11 +32,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement (default 3)")
     parser.add_argument("--reference-envs", type=int, default=100,
                         help="envs of the Python reference (craft, from a checkout; 0 = skip; default 100)")
+    parser.add_argument("--actions", choices=("random", "moves"), default="random",
+                        help="random: uniform over all actions (STOP and USE included); moves: only the "
+                             "four moves (the features change on most steps; no episode ends but by the caps)")
     parser.add_argument("--seed", type=int, default=0)
 
 
-def measure(world: str, num_envs: int, seconds: float = 3.0, seed: int = 0) -> float:
-    """Env-steps/s of ``gymnasium.make_vec`` for ``world`` with ``num_envs`` copies."""
+def measure(world: str, num_envs: int, seconds: float = 3.0, seed: int = 0,
+            actions: str = "random") -> tuple[float, float]:
+    """Env-steps per second of ``gymnasium.make_vec`` for ``world`` with ``num_envs`` copies.
+
+    Returns ``(per wall-clock second, per CPU second of this process)``; the
+    second is what the machine would give this process alone, one core busy
+    (it counts every thread's CPU time, so with 2 threads it is per 2 cores busy).
+    """
     import gymnasium as gym
 
     import sketchrl  # noqa: F401  (registers the envs)
@@ -47,24 +56,27 @@ def measure(world: str, num_envs: int, seconds: float = 3.0, seed: int = 0) -> f
     space = env.single_action_space
     if not isinstance(space, gym.spaces.Discrete):
         raise ValueError(f"bench times discrete worlds; {world} has {space}")
-    actions = np.random.default_rng(seed).integers(0, space.n, size=(256, num_envs))
+    high = 4 if actions == "moves" else space.n
+    table = np.random.default_rng(seed).integers(0, high, size=(256, num_envs))
     for k in range(20):  # compile and warm caches
-        env.step(actions[k])
-    steps, start = 0, time.perf_counter()
+        env.step(table[k])
+    steps, start, cpu_start = 0, time.perf_counter(), time.process_time()
     deadline = start + seconds
     while True:
         for k in range(32):
-            env.step(actions[(steps + k) % 256])
+            env.step(table[(steps + k) % 256])
         steps += 32
         now = time.perf_counter()
         if now >= deadline:
             break
+    cpu = time.process_time() - cpu_start
     env.close()
-    return num_envs * steps / (now - start)
+    return num_envs * steps / (now - start), num_envs * steps / cpu
 
 
-def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0, path: Path = REFERENCE) -> float:
-    """Env-steps/s of the per-environment Python reference (``benchmarks/reference_craft.py``)."""
+def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0,
+                      path: Path = REFERENCE) -> tuple[float, float]:
+    """Env-steps per wall-clock and per CPU second of the Python reference (``benchmarks/reference_craft.py``)."""
     spec = importlib.util.spec_from_file_location("reference_craft", path)
     if spec is None or spec.loader is None:
         raise FileNotFoundError(f"no reference implementation at {path}")
@@ -72,7 +84,7 @@ def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0, path: 
     spec.loader.exec_module(module)
     envs = [module.ReferenceCraftEnv(seed + i) for i in range(num_envs)]
     actions = np.random.default_rng(seed).integers(0, 6, size=(256, num_envs)).tolist()
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while True:
         row = actions[steps % 256]
         for env, a in zip(envs, row, strict=True):
@@ -81,7 +93,7 @@ def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0, path: 
         now = time.perf_counter()
         if now - start >= seconds:
             break
-    return num_envs * steps / (now - start)
+    return num_envs * steps / (now - start), num_envs * steps / (time.process_time() - cpu_start)
 
 
 def machine() -> str:
@@ -96,16 +108,19 @@ def run(args: argparse.Namespace) -> int:
     if args.world not in GYM_IDS:
         print(f"unknown world {args.world!r}; known worlds: {', '.join(GYM_IDS)}", file=sys.stderr)
         return 2
-    print(f"{args.world}: env-steps/s with float32 features, gymnasium.make_vec(copy=False), random actions;"
-          f" {machine()}, numba threads {numba.get_num_threads()}, {dt.date.today()}")
-    print(f"{'num_envs':>10} {'steps/s':>14}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"{args.world}: env-steps/s with float32 features, gymnasium.make_vec(copy=False), {args.actions} actions;"
+          f" {machine()}, numba threads {numba.get_num_threads()}, load average {load:.1f}, {dt.date.today()}")
+    print(f"{'num_envs':>10} {'steps/s':>14} {'per CPU-s':>14}")
     results = {}
     for n in args.num_envs:
-        results[n] = measure(args.world, n, args.seconds, args.seed)
-        print(f"{n:>10} {results[n]:>14,.0f}", flush=True)
+        results[n] = measure(args.world, n, args.seconds, args.seed, args.actions)
+        print(f"{n:>10} {results[n][0]:>14,.0f} {results[n][1]:>14,.0f}", flush=True)
     if args.world == "craft" and args.reference_envs and REFERENCE.exists():
-        ref = measure_reference(args.reference_envs, args.seconds, args.seed)
-        best = max(results, key=results.get)
-        print(f"{'reference':>10} {ref:>14,.0f}   (plain Python/NumPy per env, {args.reference_envs} envs)")
-        print(f"ratio ours (N={best}) / reference: {results[best] / ref:,.0f}x")
+        ref, ref_cpu = measure_reference(args.reference_envs, args.seconds, args.seed)
+        best = max(results, key=lambda n: results[n][0])
+        print(f"{'reference':>10} {ref:>14,.0f} {ref_cpu:>14,.0f}   "
+              f"(plain Python/NumPy per env, {args.reference_envs} envs, random actions)")
+        print(f"ratio ours (N={best}) / reference: {results[best][0] / ref:,.0f}x wall, "
+              f"{results[best][1] / ref_cpu:,.0f}x per CPU-s")
     return 0

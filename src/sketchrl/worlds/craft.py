@@ -66,14 +66,21 @@ class CraftWorld(World):
         self._objx = np.zeros((n, (t.width - 2) * (t.height - 2)), np.int8)
         self._objy = np.zeros_like(self._objx)
         self._nobj = np.zeros(n, np.int32)
-        # nonzero entries written into the tracked dense buffer, per copy
-        self._written = np.zeros((n, self.max_active), np.int32)
-        self._values = np.zeros((n, self.max_active), np.float32)
-        self._nwritten = np.zeros(n, np.int32)
-        # scratch for writes into other buffers
-        self._scratch_idx = np.zeros((n, self.max_active), np.int32)
-        self._scratch_val = np.zeros((n, self.max_active), np.float32)
-        self._scratch_n = np.zeros(n, np.int32)
+        # per-copy version, bumped when the grid or inventory changes
+        self._ver = np.zeros(n, np.int64)
+        # per-copy cache of the sparse features, keyed by (px, py, facing, ver)
+        k = self.max_active
+        self._c_idx = np.zeros((n, k), np.int32)
+        self._c_val = np.zeros((n, k), np.float32)
+        self._c_n = np.zeros(n, np.int32)
+        self._c_key = np.full((n, 4), -1, np.int64)
+        self._c_stamp = np.zeros(n, np.int64)
+        # what was written into the tracked dense buffer, per copy, and for which state
+        self._blist, self._bcount = K.border_lists(t.width, t.height, t.border, s)
+        self._d_idx = np.zeros((n, K.dense_list_size(s, t.width, t.height)), np.int32)
+        self._d_n = np.zeros(n, np.int32)
+        self._d_key = np.full((n, 4), -1, np.int64)
+        self._d_scratch = np.zeros_like(self._d_idx)
         self._tracked: np.ndarray | None = None
         # inventory counts never exceed the primitives picked up (recipes use >= 1 input per output)
         self.feature_high = float(max(1, (t.width - 2) * (t.height - 2)))
@@ -83,7 +90,8 @@ class CraftWorld(World):
         k = self._k
         K.reset_kernel.serial(mask, tasks, states, self.grid, self.px, self.py, self.facing, self.inventory,
                        self.tables.task_treasure, k["treasure_surround"], k["place_kind"], k["place_count"],
-                       self.tables.border, self.tables.start_facing, self._objx, self._objy, self._nobj)
+                       self.tables.border, self.tables.start_facing, self._objx, self._objy, self._nobj,
+                       self._ver)
 
     def step(self, actions: np.ndarray, acting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, np.ndarray) or actions.dtype.kind not in "iu":
@@ -97,7 +105,7 @@ class CraftWorld(World):
         bad = K.step_kernel.serial(actions, acting, self.grid, self.px, self.py, self.facing, self.inventory,
                             k["is_primitive"], k["station_recipes"], k["station_nrec"], k["rec_output"],
                             k["rec_nin"], k["rec_in_kind"], k["rec_in_count"], k["clear_tools"],
-                            k["tool_consumed"], self._objx, self._objy, self._nobj)
+                            k["tool_consumed"], self._objx, self._objy, self._nobj, self._ver)
         if bad:
             wrong = actions[acting & ((actions < 0) | (actions >= len(ACTION_NAMES)))]
             names = ", ".join(f"{i}={a}" for i, a in enumerate(ACTION_NAMES))
@@ -119,9 +127,16 @@ class CraftWorld(World):
                 raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
             if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
                 raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
+            if rows.size >= K.PARALLEL_MIN and np.unique(rows).size != rows.size:
+                raise ValueError("rows must be distinct (copies are written in parallel)")
         if out_rows != rows.shape[0]:
             raise ValueError(f"{what} has {out_rows} rows for {rows.shape[0]} copies")
         return rows
+
+    def _state_args(self) -> tuple:
+        return (self.grid, self.px, self.py, self.facing, self.inventory, self._ver, self._bmask, K.LOWBIT_TABLE,
+                self._objx, self._objy, self._nobj, self._pooled,
+                self._c_idx, self._c_val, self._c_n, self._c_key, self._c_stamp)
 
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
         if out.ndim != 2 or out.shape[1] != self.feature_size:
@@ -129,22 +144,27 @@ class CraftWorld(World):
         tracked = rows is None
         rows = self._rows(rows, out.shape[0], "out")
         if tracked:
-            incremental = out is self._tracked
+            mode = 2 if out is self._tracked else 1
             self._tracked = out
-            K.dense_kernel.on(rows.shape[0])(out, rows, incremental, self.grid, self.px, self.py, self.facing, self.inventory,
-                           self._bmask, K.LOWBIT_TABLE, self._objx, self._objy, self._nobj, self._pooled,
-                           self._written, self._values, self._nwritten)
+            lists = self._d_idx
         else:
+            mode = 0
+            lists = self._d_scratch
             if out is self._tracked:
                 self._tracked = None
-            K.dense_kernel.on(rows.shape[0])(out, rows, False, self.grid, self.px, self.py, self.facing, self.inventory,
-                           self._bmask, K.LOWBIT_TABLE, self._objx, self._objy, self._nobj, self._pooled,
-                           self._scratch_idx, self._scratch_val, self._scratch_n)
+        K.dense_kernel.on(rows.shape[0])(out, rows, mode, self.grid, self.px, self.py, self.facing, self.inventory,
+                                         self._ver, self._blist, self._bcount, self._objx, self._objy, self._nobj,
+                                         lists, self._d_n, self._d_key)
 
     def refresh(self, rows: np.ndarray | None = None) -> None:
-        """Call after editing ``grid`` by hand (tests, puzzles): rebuilds the object lists."""
+        """Call after editing the state arrays (``grid``, ``inventory``...) by hand.
+
+        Rebuilds the object lists and drops cached features of those copies.
+        """
         mask = np.ones(self.num_envs, bool) if rows is None else np.isin(np.arange(self.num_envs), rows)
         K.objects_kernel.serial(mask, self.grid, self._objx, self._objy, self._nobj)
+        self._c_key[mask] = -1
+        self._d_key[mask] = -1
         self._tracked = None
 
     def forget_feature_buffer(self) -> None:
@@ -161,9 +181,7 @@ class CraftWorld(World):
                 f"and counts int32 (M,); got {indices.dtype} {indices.shape}, {values.dtype} {values.shape}, "
                 f"{counts.dtype} {counts.shape}")
         rows = self._rows(rows, m, "indices")
-        K.active_kernel.on(rows.shape[0])(indices, values, counts, rows, self.grid, self.px, self.py, self.facing,
-                        self.inventory, self._bmask, K.LOWBIT_TABLE, self._objx, self._objy,
-                        self._nobj, self._pooled)
+        K.active_kernel.on(rows.shape[0])(indices, values, counts, rows, *self._state_args())
 
     # --- helpers for solvers, tests and rendering -------------------------
     def faced_cell(self, i: int) -> tuple[int, int]:

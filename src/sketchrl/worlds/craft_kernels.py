@@ -75,6 +75,25 @@ def feature_size(num_slots: int) -> int:
     return 2 * VIEW * VIEW * num_slots + num_slots + 4 + 1
 
 
+def dense_list_size(num_slots: int, width: int, height: int) -> int:
+    """Upper bound on the entries :func:`_emit_dense` writes (it may repeat pooled ones)."""
+    return VIEW * VIEW + NB * NB + (width - 2) * (height - 2) + (num_slots - 1) + 2
+
+
+def border_lists(width: int, height: int, border: int, num_slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per agent position, the pooled feature indices the border ring sets: (W, H, NB*NB) and counts (W, H)."""
+    masks = border_masks(width, height, border)
+    lists = np.zeros((width, height, NB * NB), np.int32)
+    counts = np.zeros((width, height), np.int32)
+    base = VIEW * VIEW * num_slots
+    for px in range(width):
+        for py in range(height):
+            blocks = [b for b in range(NB * NB) if masks[px, py, b]]
+            lists[px, py, : len(blocks)] = [base + b * num_slots + border for b in blocks]
+            counts[px, py] = len(blocks)
+    return lists, counts
+
+
 def max_active(num_slots: int, width: int, height: int) -> int:
     """Upper bound on nonzero features: window cells + pooled (block, kind) pairs + inventory + 2."""
     pooled = min(NB * NB * (num_slots - 1), width * height)
@@ -107,7 +126,7 @@ def _random_free(states, i, g, width, height):
 
 @batched
 def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, treasure_surround,
-                 place_kind, place_count, border, start_facing, objx, objy, nobj):
+                 place_kind, place_count, border, start_facing, objx, objy, nobj, ver):
     n, width, height = grid.shape
     for i in nb.prange(n):
         if not mask[i]:
@@ -140,6 +159,7 @@ def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, 
         py[i] = y
         facing[i] = start_facing
         _list_objects(i, grid, objx, objy, nobj)
+        ver[i] += 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -178,8 +198,11 @@ def _empty_cell(i, x, y, grid, objx, objy, nobj):
 
 @batched
 def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, station_recipes, station_nrec,
-                rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed, objx, objy, nobj):
-    """Apply actions where ``acting``; returns the number of acting copies with an invalid action."""
+                rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed, objx, objy, nobj, ver):
+    """Apply actions where ``acting``; returns the number of acting copies with an invalid action.
+
+    ``ver[i]`` is bumped whenever copy i's grid or inventory changes (cached features go stale).
+    """
     n, width, height = grid.shape
     bad = 0
     for i in nb.prange(n):
@@ -209,6 +232,7 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, statio
         if is_primitive[k]:
             inv[i, k] += 1
             _empty_cell(i, x, y, grid, objx, objy, nobj)
+            ver[i] += 1
         elif station_nrec[k] > 0:
             # which recipes' inputs are held at the moment of USE
             ready = np.int64(0)
@@ -233,6 +257,7 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, statio
                     for m in range(rec_nin[r]):
                         inv[i, rec_in_kind[r, m]] -= rec_in_count[r, m]
                     inv[i, rec_output[r]] += 1
+                    ver[i] += 1
         else:
             for j in range(clear_tools.shape[1]):
                 tool = clear_tools[k, j]
@@ -240,6 +265,7 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, is_primitive, statio
                     break
                 if inv[i, tool] > 0:
                     _empty_cell(i, x, y, grid, objx, objy, nobj)
+                    ver[i] += 1
                     if tool_consumed[tool]:
                         inv[i, tool] -= 1
                     break
@@ -311,36 +337,130 @@ def _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled,
     return n
 
 
-@batched
-def dense_kernel(out, rows, incremental, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled,
-                 written, values, nwritten):
-    """Dense features of copies ``rows`` into ``out``.
+@nb.njit(cache=True, inline="always")
+def _ensure(i, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj, pooled,
+            c_idx, c_val, c_n, c_key, c_stamp):
+    """Bring copy i's cached sparse features up to date; ``c_stamp[i]`` counts their changes.
 
-    ``incremental``: ``out`` is the buffer written last time with ``rows`` = all
-    copies, and only the entries listed in ``written``/``nwritten`` are nonzero,
-    so only those are cleared (instead of the whole row).
+    The cache is keyed by (px, py, facing, ver): a step that changes none of
+    them (STOP, a blocked move in the same direction, a USE that does nothing)
+    costs nothing, a turn only moves the facing entry.
     """
+    if c_key[i, 0] == px[i] and c_key[i, 1] == py[i] and c_key[i, 3] == ver[i]:
+        if c_key[i, 2] != facing[i]:
+            s = inv.shape[1]
+            c_idx[i, c_n[i] - 2] = 2 * VIEW * VIEW * s + s + facing[i]
+            c_key[i, 2] = facing[i]
+            c_stamp[i] += 1
+        return
+    old = c_n[i]
+    n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
+    for m in range(n, max(old, n + 1)):
+        c_idx[i, m] = 0
+        c_val[i, m] = 0.0
+    c_n[i] = n
+    c_key[i, 0] = px[i]
+    c_key[i, 1] = py[i]
+    c_key[i, 2] = facing[i]
+    c_key[i, 3] = ver[i]
+    c_stamp[i] += 1
+
+
+@batched
+def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, blist, bcount, objx, objy, nobj,
+                 d_idx, d_n, d_key):
+    """Dense features of copies ``rows`` into ``out``, written straight into the rows.
+
+    ``mode`` 0: ``out`` is any buffer: rows are cleared, then written.
+    1: ``out`` becomes the tracked buffer (rows = all): cleared, written, and
+    the written entries remembered in ``d_idx``/``d_n`` with the state key
+    (px, py, facing, ver) in ``d_key``.
+    2: ``out`` is the tracked buffer, unchanged since: rows whose key did not
+    change are skipped, a turn only moves the facing entry, others clear just
+    the entries written last time and are written again.
+
+    Unlike :func:`_emit` nothing is sorted here: pooled entries are written
+    once per object (repeats are harmless), which avoids the branchy bit scan.
+    """
+    s = inv.shape[1]
+    _, width, height = grid.shape
+    fbase = 2 * VIEW * VIEW * s + s
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
         row = out[j]
-        if incremental:
-            for m in range(nwritten[i]):
-                row[written[i, m]] = 0.0
+        x0 = px[i]
+        y0 = py[i]
+        if mode == 2:
+            if d_key[i, 0] == x0 and d_key[i, 1] == y0 and d_key[i, 3] == ver[i]:
+                f = facing[i]
+                if d_key[i, 2] != f:
+                    row[fbase + d_key[i, 2]] = 0.0
+                    row[fbase + f] = 1.0
+                    d_idx[i, d_n[i] - 2] = fbase + f
+                    d_key[i, 2] = f
+                continue
+            for m in range(d_n[i]):
+                row[d_idx[i, m]] = 0.0
         else:
             row[:] = 0.0
-        n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], written[i], values[i])
+        lst = d_idx[i]
+        n = 0
+        # 5 x 5 window
+        h = VIEW // 2
+        wx_lo = max(0, h - x0)
+        wx_hi = min(VIEW, width - x0 + h)
+        wy_lo = max(0, h - y0)
+        wy_hi = min(VIEW, height - y0 + h)
+        for wx in range(wx_lo, wx_hi):
+            x = x0 - h + wx
+            for wy in range(wy_lo, wy_hi):
+                k = grid[i, x, y0 - h + wy]
+                q = (wx * VIEW + wy) * s + k
+                lst[n] = q
+                n += k != 0
+        # pooled: the border's blocks, then one entry per object
+        for m in range(bcount[x0, y0]):
+            lst[n] = blist[x0, y0, m]
+            n += 1
+        hb = BIG // 2
+        base = VIEW * VIEW * s
+        for m in range(nobj[i]):
+            x = objx[i, m]
+            y = objy[i, m]
+            lst[n] = base + (((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL) * s + grid[i, x, y]
+            n += 1
         for m in range(n):
-            row[written[i, m]] = values[i, m]
-        nwritten[i] = n
+            row[lst[m]] = 1.0
+        # inventory (raw counts), facing, constant
+        ibase = 2 * VIEW * VIEW * s
+        for k in range(1, s):
+            c = inv[i, k]
+            lst[n] = ibase + k
+            row[ibase + k] = c
+            n += c != 0
+        lst[n] = fbase + facing[i]
+        row[fbase + facing[i]] = 1.0
+        n += 1
+        lst[n] = fbase + 4
+        row[fbase + 4] = 1.0
+        n += 1
+        if mode != 0:
+            d_n[i] = n
+            d_key[i, 0] = x0
+            d_key[i, 1] = y0
+            d_key[i, 2] = facing[i]
+            d_key[i, 3] = ver[i]
 
 
 @batched
-def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj,
-                  pooled):
+def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj,
+                  pooled, c_idx, c_val, c_n, c_key, c_stamp):
+    """Sparse features of copies ``rows``: the cached lists, padding included."""
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
-        n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], indices[j], vals[j])
-        counts[j] = n
-        for m in range(n, indices.shape[1]):
-            indices[j, m] = 0
-            vals[j, m] = 0.0
+        _ensure(i, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj, pooled,
+                c_idx, c_val, c_n, c_key, c_stamp)
+        counts[j] = c_n[i]
+        for m in range(indices.shape[1]):
+            indices[j, m] = c_idx[i, m]
+            vals[j, m] = c_val[i, m]

@@ -60,8 +60,8 @@ class CraftWorld(World):
         self._terminated = np.zeros(n, bool)
         self._goal = np.zeros(n, bool)
         self._all_rows = np.arange(n, dtype=np.int64)
-        self._bmask = K.border_masks(t.width, t.height, t.border)
-        self._pooled = np.zeros((n, K.NB * K.NB), np.int64)
+        self._bwords = K.border_words(t.width, t.height, t.border, s)
+        self._pooled = np.zeros((n, K.pooled_words(s)), np.uint64)
         # non-empty interior cells of each copy (kept up to date by reset and step)
         self._objx = np.zeros((n, (t.width - 2) * (t.height - 2)), np.int8)
         self._objy = np.zeros_like(self._objx)
@@ -134,7 +134,7 @@ class CraftWorld(World):
         return rows
 
     def _state_args(self) -> tuple:
-        return (self.grid, self.px, self.py, self.facing, self.inventory, self._ver, self._bmask, K.LOWBIT_TABLE,
+        return (self.grid, self.px, self.py, self.facing, self.inventory, self._ver, self._bwords,
                 self._objx, self._objy, self._nobj, self._pooled,
                 self._c_idx, self._c_val, self._c_n, self._c_key, self._c_stamp)
 

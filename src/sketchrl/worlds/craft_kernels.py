@@ -26,6 +26,7 @@ import types
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from sketchrl import rng
 
@@ -42,14 +43,6 @@ NB = BIG // POOL  # pooled blocks per side
 
 _DX = np.array([0, 0, -1, 1], np.int32)
 _DY = np.array([-1, 1, 0, 0], np.int32)
-
-# de Bruijn sequence for the index of the lowest set bit of a 64-bit mask
-_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
-LOWBIT_TABLE = np.zeros(64, np.int32)
-for _k in range(64):
-    LOWBIT_TABLE[(((1 << _k) * int(_DEBRUIJN)) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
-_S58 = np.uint64(58)
-_M63 = np.uint64(63)
 
 
 class batched:  # noqa: N801 (used as a decorator)
@@ -78,6 +71,24 @@ def feature_size(num_slots: int) -> int:
 def dense_list_size(num_slots: int, width: int, height: int) -> int:
     """Upper bound on the entries :func:`_emit_dense` writes (it may repeat pooled ones)."""
     return VIEW * VIEW + NB * NB + (width - 2) * (height - 2) + (num_slots - 1) + 2
+
+
+def border_words(width: int, height: int, border: int, num_slots: int) -> np.ndarray:
+    """(W, H, words) uint64: per agent position, the pooled bits (bit = block * S + kind) of the border ring."""
+    masks = border_masks(width, height, border)
+    words = np.zeros((width, height, pooled_words(num_slots)), np.uint64)
+    for px in range(width):
+        for py in range(height):
+            for b in range(NB * NB):
+                if masks[px, py, b]:
+                    bit = b * num_slots + border
+                    words[px, py, bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
+    return words
+
+
+def pooled_words(num_slots: int) -> int:
+    """64-bit words holding one bit per pooled feature."""
+    return (NB * NB * num_slots + 63) // 64
 
 
 def border_lists(width: int, height: int, border: int, num_slots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -279,7 +290,7 @@ def goal_kernel(tasks, inv, task_goal, out):
 
 
 @nb.njit(cache=True, inline="always")
-def _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled, idx, val):
+def _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled, idx, val):
     """Write copy i's nonzero features (increasing index) into idx/val; return their number.
 
     Writes are branch-free where possible: an entry is always written at
@@ -303,24 +314,25 @@ def _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled,
             idx[n] = (wx * VIEW + wy) * s + k
             val[n] = 1.0
             n += k != 0
-    # 25 x 25 window pooled in 5 x 5 blocks: kind bits per block, from the
-    # border ring's bits (precomputed per agent position) and the object list
+    # 25 x 25 window pooled in 5 x 5 blocks, as a bitset with one bit per pooled
+    # feature (bit = block * S + kind): the border ring's bits (precomputed per
+    # agent position) OR one bit per object; then the set bits in increasing order
     hb = BIG // 2
-    for b in range(NB * NB):
-        pooled[b] = bmask[x0, y0, b]
+    for q in range(pooled.shape[0]):
+        pooled[q] = bwords[x0, y0, q]
     for j in range(nobj[i]):
         x = objx[i, j]
         y = objy[i, j]
-        pooled[((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL] |= np.int64(1) << np.int64(grid[i, x, y])
+        bit = (((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL) * s + grid[i, x, y]
+        pooled[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
     base = VIEW * VIEW * s
-    for b in range(NB * NB):
-        m = pooled[b]
+    for q in range(pooled.shape[0]):
+        m = pooled[q]
         while m != 0:
-            low = m & (-m)
-            idx[n] = base + b * s + lowbit[((np.uint64(low) * _DEBRUIJN) >> _S58) & _M63]
+            idx[n] = base + q * 64 + np.int64(trailing_zeros(m))
             val[n] = 1.0
             n += 1
-            m ^= low
+            m &= m - np.uint64(1)
     # inventory, facing, constant
     base = 2 * VIEW * VIEW * s
     for k in range(1, s):
@@ -338,7 +350,7 @@ def _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled,
 
 
 @nb.njit(cache=True, inline="always")
-def _ensure(i, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj, pooled,
+def _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
             c_idx, c_val, c_n, c_key, c_stamp):
     """Bring copy i's cached sparse features up to date; ``c_stamp[i]`` counts their changes.
 
@@ -354,7 +366,7 @@ def _ensure(i, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj, 
             c_stamp[i] += 1
         return
     old = c_n[i]
-    n = _emit(i, grid, px, py, facing, inv, bmask, lowbit, objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
+    n = _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
     for m in range(n, max(old, n + 1)):
         c_idx[i, m] = 0
         c_val[i, m] = 0.0
@@ -453,12 +465,12 @@ def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, blist, bcount,
 
 
 @batched
-def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj,
+def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj,
                   pooled, c_idx, c_val, c_n, c_key, c_stamp):
     """Sparse features of copies ``rows``: the cached lists, padding included."""
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
-        _ensure(i, grid, px, py, facing, inv, ver, bmask, lowbit, objx, objy, nobj, pooled,
+        _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
                 c_idx, c_val, c_n, c_key, c_stamp)
         counts[j] = c_n[i]
         for m in range(indices.shape[1]):

@@ -145,31 +145,44 @@ def reset_kernel(mask, tasks, states, grid, px, py, facing, inv, task_treasure, 
         g = grid[i]
         for x in range(width):
             for y in range(height):
-                if x == 0 or y == 0 or x == width - 1 or y == height - 1:
-                    g[x, y] = border
-                else:
-                    g[x, y] = 0
+                g[x, y] = 0
+        for x in range(width):
+            g[x, 0] = border
+            g[x, height - 1] = border
+        for y in range(height):
+            g[0, y] = border
+            g[width - 1, y] = border
         for k in range(inv.shape[1]):
             inv[i, k] = 0
+        m = 0  # the object list is built as cells are filled
         treasure = task_treasure[tasks[i]]
         if treasure > 0:
             tx = 1 + rng.next_int(states, i, width - 2)
             ty = 1
             g[tx, ty] = treasure
+            objx[i, m] = tx
+            objy[i, m] = ty
+            m += 1
             surround = treasure_surround[treasure]
             for dx in range(-1, 2):
                 for dy in range(-1, 2):
                     if g[tx + dx, ty + dy] == 0:
                         g[tx + dx, ty + dy] = surround
+                        objx[i, m] = tx + dx
+                        objy[i, m] = ty + dy
+                        m += 1
         for p in range(place_kind.shape[0]):
             for _ in range(place_count[p]):
                 x, y = _random_free(states, i, g, width, height)
                 g[x, y] = place_kind[p]
+                objx[i, m] = x
+                objy[i, m] = y
+                m += 1
+        nobj[i] = m
         x, y = _random_free(states, i, g, width, height)
         px[i] = x
         py[i] = y
         facing[i] = start_facing
-        _list_objects(i, grid, objx, objy, nobj)
         ver[i] += 1
 
 

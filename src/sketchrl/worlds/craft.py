@@ -19,10 +19,17 @@ centred on the agent: cell (2, 2) of the 5 x 5 window, (12, 12) of the 25 x 25
 one) is documented in :mod:`sketchrl.worlds.craft_kernels`. The last slot is a
 constant 1.0 (the old code wrote 0 there).
 
-Repeated :meth:`CraftWorld.write_features` calls into the same array with
-``rows=None`` clear only the entries written last time (the row is sparse), so
-the caller must not write nonzeros into that array in between, or must call
-:meth:`CraftWorld.forget_feature_buffer` first.
+Speed (no per-copy Python anywhere): the kernels keep, per copy, the list of
+non-empty interior cells and a version number bumped by every grid or
+inventory change, and key each copy's features by (position, facing,
+version). :meth:`CraftWorld.write_features` with ``rows=None`` into the same
+array as last time skips copies whose key did not change, moves only the
+facing entry after a turn, and otherwise clears only the entries it wrote
+last time (a row has ~30 nonzeros of 1076) - so the caller must not write
+into that array in between (or must call
+:meth:`CraftWorld.forget_feature_buffer`). :meth:`CraftWorld.write_active`
+serves a per-copy cache of the sorted sparse lists. After editing ``grid`` or
+``inventory`` by hand (tests, puzzles), call :meth:`CraftWorld.refresh`.
 """
 
 from __future__ import annotations

@@ -331,3 +331,41 @@ def test_bad_actions():
         env.step(np.array([0, 1]))
     with pytest.raises(ValueError, match=r"craft action 7 out of range \[0, 4\]"):
         env.world.step(np.array([7, 0, 0]), np.ones(3, bool))
+
+
+def test_feature_buffers_and_rows_checks():
+    env = make_sketch_env("craft", 200)
+    env.reset(seed=5)
+    w = env.world
+    out = np.zeros((200, w.feature_size), np.float32)
+    w.write_features(out)
+    first = out.copy()
+    out[:] = 5.0  # the caller scribbles on the tracked buffer...
+    w.forget_feature_buffer()  # ...and says so: the next write is a full one
+    w.write_features(out)
+    assert np.array_equal(out, first)
+    idx = np.zeros((200, w.max_active), np.int32)
+    val = np.zeros((200, w.max_active), np.float32)
+    cnt = np.zeros(200, np.int32)
+    w.write_active(idx, val, cnt)
+    assert cnt.max() <= w.max_active and np.array_equal(cnt, np.count_nonzero(first, axis=1))
+    with pytest.raises(ValueError, match="rows must be distinct"):
+        w.write_active(idx, val, cnt, np.zeros(200, np.int64))
+    with pytest.raises(ValueError, match=r"rows out of range \[0, 200\)"):
+        w.write_features(out[:2], np.array([0, 200]))
+    with pytest.raises(ValueError, match=r"out must have shape \(rows, 1076\)"):
+        w.write_features(np.zeros((200, 10), np.float32))
+    with pytest.raises(ValueError, match=r"indices int32 \(M, 147\)"):
+        w.write_active(idx[:, :10], val[:, :10], cnt)
+
+
+def test_refresh_after_editing_by_hand():
+    w = blank()
+    out = np.zeros((1, w.feature_size), np.float32)
+    w.write_features(out)
+    w.grid[0, 4, 3] = w.tables.slot("gem")
+    w.inventory[0, w.tables.slot("rope")] = 2
+    w.refresh()
+    w.write_features(out)
+    assert np.array_equal(out[0], reference_features(w, 0))
+    assert out[0, (2 * 5 + 1) * 21 + w.tables.slot("gem")] == 1 and out[0, 1050 + w.tables.slot("rope")] == 2

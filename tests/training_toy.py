@@ -14,7 +14,7 @@ from sketchrl import rng
 from sketchrl.spec import parse_world_spec
 from sketchrl.worlds.base import World
 
-WIDTH = 7
+WIDTH = 11
 
 SPEC_DATA = {
     "world": {"name": "corridor"},

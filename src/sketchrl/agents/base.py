@@ -42,6 +42,10 @@ AGENTS: dict[str, str] = {
     "joint": "sketchrl.agents.joint:JointAgent",
     "independent": "sketchrl.agents.independent:IndependentAgent",
 }
+#: agents whose continuous-world variant is another class (used when ``World.continuous``)
+CONTINUOUS_AGENTS: dict[str, str] = {
+    "modular": "sketchrl.agents.continuous:GaussianModularAgent",
+}
 
 
 @dataclass(frozen=True)
@@ -155,16 +159,17 @@ class Agent(nn.Module):
         raise NotImplementedError
 
 
-def agent_class(name: str) -> type[Agent]:
-    """The agent class registered as ``name``; a clear error for unknown names."""
+def agent_class(name: str, continuous: bool = False) -> type[Agent]:
+    """The agent class registered as ``name`` (its continuous variant when asked); clear errors."""
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; known agents: {', '.join(AGENTS)}")
-    module, cls = AGENTS[name].split(":")
+    registry = CONTINUOUS_AGENTS if continuous and name in CONTINUOUS_AGENTS else AGENTS
+    module, cls = registry[name].split(":")
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as e:
         if e.name == module:
-            raise ValueError(f"agent {name!r} is registered ({AGENTS[name]}) but not implemented yet") from None
+            raise ValueError(f"agent {name!r} is registered ({registry[name]}) but not implemented yet") from None
         raise
     return getattr(mod, cls)
 

@@ -92,6 +92,8 @@ def evaluate(loaded: LoadedRun, tasks: Sequence[str] | None = None, episodes: in
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     probe = loaded.make_env(1)
+    if probe.world.continuous:
+        raise ValueError(f"evaluating runs on the continuous {loaded.config.world!r} world is not supported yet")
     names = list(tasks) if tasks else list(probe.spec.task_names)
     for name in names:
         probe.spec.task_index(name)  # UnknownTaskError naming the known tasks

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from sketchrl.agents.base import Agent, SpecInfo, agent_class
-from sketchrl.env import make_sketch_env
+from sketchrl.env import make_sketch_env, world_class
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.training import runs
 from sketchrl.training.checkpoint import load_checkpoint, save_checkpoint
@@ -40,15 +40,20 @@ RESUMABLE_OVERRIDES = ("episodes", "progress", "tensorboard", "threads")
 def build_env(config: TrainConfig, num_envs: int, agent_cls: type[Agent] | None = None,
               tasks: list[str] | None = None) -> SketchVecEnv:
     """The sketch env an agent class asks for (collapsed sketches, its subtask cap)."""
-    cls = agent_cls or agent_class(config.agent)
+    cls = agent_cls or agent_class_for(config)
     sub = config.max_subtask_steps if cls.max_subtask_steps is None else cls.max_subtask_steps
     return make_sketch_env(config.world, num_envs, tasks, world_file=config.world_file,
                            max_steps=config.max_steps, max_subtask_steps=sub,
                            collapse_sketches=cls.collapse_sketches)
 
 
+def agent_class_for(config: TrainConfig) -> type[Agent]:
+    """The config's agent class, in its continuous variant for a continuous world."""
+    return agent_class(config.agent, continuous=world_class(config.world).continuous)
+
+
 def build_agent_for(config: TrainConfig, env: SketchVecEnv) -> Agent:
-    return agent_class(config.agent)(SpecInfo.from_env(env), config)
+    return agent_class_for(config)(SpecInfo.from_env(env), config)
 
 
 def default_run_dir(config: TrainConfig, root: Path | str = "runs") -> Path:
@@ -67,21 +72,32 @@ class Trainer:
         self.config = config.validate()
         self.run_dir = Path(run_dir)
         torch.set_num_threads(config.threads)
-        cls = agent_class(config.agent)
+        cls = agent_class_for(config)
         self.env = build_env(config, config.num_envs, cls)
         spec = self.env.spec
         train_tasks = config.tasks
         self.task_names = spec.task_names
         self.train_idx = spec.task_indices(train_tasks)
         self.agent = build_agent_for(config, self.env)
-        self.learner = ActorCriticLearner(self.agent, config)
+        continuous = self.env.world.continuous
+        if continuous:
+            from sketchrl.training.continuous import ContinuousLearner
+            self.learner = ContinuousLearner(self.agent, config)
+        else:
+            if config.update != "ac":
+                raise ValueError(f"config: --update {config.update} is for continuous worlds; "
+                                 f"{config.world!r} is discrete (use --update ac)")
+            self.learner = ActorCriticLearner(self.agent, config)
         self.curriculum = Curriculum(
             config.curriculum, [len(t) for t in spec.tasks], self.train_idx,
             config.l_max_start, config.r_good, config.weight_floor)
         self.generator = torch.Generator().manual_seed(_seed_int(config.seed, 1))
-        self.sampler = LockstepSampler(self.env, self.generator, config.gamma,
-                                       config.batch_transitions,
-                                       sparse=config.sparse and cls.accepts_sparse)
+        if continuous:
+            from sketchrl.training.continuous import ContinuousSampler
+            self.sampler = ContinuousSampler(self.env, self.generator, config.gamma, config.batch_transitions)
+        else:
+            self.sampler = LockstepSampler(self.env, self.generator, config.gamma, config.batch_transitions,
+                                           sparse=config.sparse and cls.accepts_sparse)
         self.round = 0
         self.updates = 0
         self.episodes = 0

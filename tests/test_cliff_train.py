@@ -1,0 +1,49 @@
+"""`sketchrl train --world cliff`: the shared trainer drives the Gaussian subpolicies."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+from sketchrl.agents.continuous import GaussianModularAgent  # noqa: E402
+from sketchrl.training.config import TrainConfig  # noqa: E402
+from sketchrl.training.trainer import Trainer, resume  # noqa: E402
+
+pytestmark = pytest.mark.mujoco
+
+
+def tiny(update: str, **kw) -> TrainConfig:
+    return dataclasses.replace(
+        TrainConfig(), world="cliff", tasks=["path 0", "path 7"], update=update, num_envs=4,
+        batch_transitions=120, updates_per_round=2, episodes=12, max_steps=40, max_subtask_steps=20,
+        hidden=16, threads=1, tensorboard=False, progress=False, curriculum="none", gamma=0.99, **kw)
+
+
+@pytest.mark.parametrize("update", ["ac", "ppo"])
+def test_train_cliff_writes_metrics_and_a_checkpoint(tmp_path, update):
+    trainer = Trainer(tiny(update, ppo_epochs=2, ppo_minibatches=2), tmp_path / "run")
+    assert isinstance(trainer.agent, GaussianModularAgent)
+    before = [p.detach().clone() for p in trainer.agent.parameters()]
+    rows = trainer.train()
+    assert rows and rows[-1]["episodes"] >= 12
+    written = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert written[-1]["round"] == rows[-1]["round"]
+    assert rows[-1]["task_reward"]["path 0"] is not None
+    assert (tmp_path / "run" / "checkpoint.pt").exists()
+    after = list(trainer.agent.parameters())
+    assert any(not b.equal(a.detach()) for b, a in zip(before, after, strict=True))
+
+
+def test_resumed_cliff_run_matches_the_uninterrupted_one(tmp_path):
+    whole = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2), tmp_path / "whole")
+    whole.config.episodes = 24
+    whole.train()
+    part = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2), tmp_path / "part")
+    part.train()  # stops after the round that passes 12 episodes
+    resumed = resume(tmp_path / "part", {"episodes": 24})
+    for a, b in zip(whole.agent.parameters(), resumed.agent.parameters(), strict=True):
+        assert a.detach().equal(b.detach())

@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sketchrl.spec import UnknownTaskError
     from sketchrl.training import trainer as tr
 
     try:
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
             t = tr.Trainer(config, out)
         print(f"run folder: {t.run_dir}", flush=True)
         t.train()
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
+    except (ValueError, FileNotFoundError, FileExistsError, UnknownTaskError) as e:
         print(f"sketchrl train: error: {e}", file=sys.stderr)
         return 2
     print(tr.summary(t))

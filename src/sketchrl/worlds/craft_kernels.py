@@ -91,6 +91,45 @@ def pooled_words(num_slots: int) -> int:
     return (NB * NB * num_slots + 63) // 64
 
 
+def window_table(width: int, height: int, num_slots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per agent position ``p = x * H + y``: the 5 x 5 window's in-grid cells.
+
+    ``(offsets, bases, counts)``: ``offsets[p, m]`` is the flat grid index
+    ``x * H + y`` of the m-th in-grid window cell (window order) and
+    ``bases[p, m]`` its first feature index ``(wx * 5 + wy) * S``.
+    """
+    offsets = np.zeros((width * height, VIEW * VIEW), np.int32)
+    bases = np.zeros_like(offsets)
+    counts = np.zeros(width * height, np.int32)
+    h = VIEW // 2
+    for px in range(width):
+        for py in range(height):
+            p, m = px * height + py, 0
+            for wx in range(VIEW):
+                for wy in range(VIEW):
+                    x, y = px - h + wx, py - h + wy
+                    if 0 <= x < width and 0 <= y < height:
+                        offsets[p, m] = x * height + y
+                        bases[p, m] = (wx * VIEW + wy) * num_slots
+                        m += 1
+            counts[p] = m
+    return offsets, bases, counts
+
+
+def pooled_table(width: int, height: int, num_slots: int) -> np.ndarray:
+    """(W * H, W * H) int32: for agent position p and grid cell c, the first feature
+    index of the pooled block holding c: ``25 S + block * S``."""
+    out = np.zeros((width * height, width * height), np.int32)
+    half = BIG // 2
+    for px in range(width):
+        for py in range(height):
+            for x in range(width):
+                for y in range(height):
+                    block = ((x - px + half) // POOL) * NB + (y - py + half) // POOL
+                    out[px * height + py, x * height + y] = VIEW * VIEW * num_slots + block * num_slots
+    return out
+
+
 def border_lists(width: int, height: int, border: int, num_slots: int) -> tuple[np.ndarray, np.ndarray]:
     """Per agent position, the pooled feature indices the border ring sets: (W, H, NB*NB) and counts (W, H)."""
     masks = border_masks(width, height, border)
@@ -303,7 +342,8 @@ def goal_kernel(tasks, inv, task_goal, out):
 
 
 @nb.njit(cache=True, inline="always")
-def _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled, idx, val):
+def _emit(i, grid, gflat, px, py, facing, inv, woff, wfeat, wcount, pbase, bwords, objx, objy, nobj, pooled,
+          idx, val):
     """Write copy i's nonzero features (increasing index) into idx/val; return their number.
 
     Writes are branch-free where possible: an entry is always written at
@@ -314,31 +354,24 @@ def _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled, idx, v
     x0 = px[i]
     y0 = py[i]
     n = 0
-    # 5 x 5 window (cells outside the grid are skipped)
-    h = VIEW // 2
-    wx_lo = max(0, h - x0)
-    wx_hi = min(VIEW, width - x0 + h)
-    wy_lo = max(0, h - y0)
-    wy_hi = min(VIEW, height - y0 + h)
-    for wx in range(wx_lo, wx_hi):
-        x = x0 - h + wx
-        for wy in range(wy_lo, wy_hi):
-            k = grid[i, x, y0 - h + wy]
-            idx[n] = (wx * VIEW + wy) * s + k
-            val[n] = 1.0
-            n += k != 0
+    # 5 x 5 window: the in-grid cells of this position, from a table
+    p = x0 * height + y0
+    gi = gflat[i]
+    for m in range(wcount[p]):
+        k = gi[woff[p, m]]
+        idx[n] = wfeat[p, m] + k
+        val[n] = 1.0
+        n += k != 0
     # 25 x 25 window pooled in 5 x 5 blocks, as a bitset with one bit per pooled
     # feature (bit = block * S + kind): the border ring's bits (precomputed per
     # agent position) OR one bit per object; then the set bits in increasing order
-    hb = BIG // 2
+    base = VIEW * VIEW * s
     for q in range(pooled.shape[0]):
         pooled[q] = bwords[x0, y0, q]
     for j in range(nobj[i]):
-        x = objx[i, j]
-        y = objy[i, j]
-        bit = (((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL) * s + grid[i, x, y]
+        c = objx[i, j] * height + objy[i, j]
+        bit = pbase[p, c] - base + gi[c]
         pooled[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
-    base = VIEW * VIEW * s
     for q in range(pooled.shape[0]):
         m = pooled[q]
         while m != 0:
@@ -363,7 +396,7 @@ def _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled, idx, v
 
 
 @nb.njit(cache=True, inline="always")
-def _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
+def _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase, bwords, objx, objy, nobj, pooled,
             c_idx, c_val, c_n, c_key, c_stamp):
     """Bring copy i's cached sparse features up to date; ``c_stamp[i]`` counts their changes.
 
@@ -379,7 +412,8 @@ def _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
             c_stamp[i] += 1
         return
     old = c_n[i]
-    n = _emit(i, grid, px, py, facing, inv, bwords, objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
+    n = _emit(i, grid, gflat, px, py, facing, inv, woff, wfeat, wcount, pbase, bwords, objx, objy, nobj, pooled[i],
+              c_idx[i], c_val[i])
     for m in range(n, max(old, n + 1)):
         c_idx[i, m] = 0
         c_val[i, m] = 0.0
@@ -392,8 +426,8 @@ def _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
 
 
 @batched
-def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, blist, bcount, objx, objy, nobj,
-                 d_idx, d_n, d_key):
+def dense_kernel(out, rows, mode, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase,
+                 blist, bcount, objx, objy, nobj, d_idx, d_n, d_key):
     """Dense features of copies ``rows`` into ``out``, written straight into the rows.
 
     ``mode`` 0: ``out`` is any buffer: rows are cleared, then written.
@@ -430,29 +464,20 @@ def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, blist, bcount,
             row[:] = 0.0
         lst = d_idx[i]
         n = 0
-        # 5 x 5 window
-        h = VIEW // 2
-        wx_lo = max(0, h - x0)
-        wx_hi = min(VIEW, width - x0 + h)
-        wy_lo = max(0, h - y0)
-        wy_hi = min(VIEW, height - y0 + h)
-        for wx in range(wx_lo, wx_hi):
-            x = x0 - h + wx
-            for wy in range(wy_lo, wy_hi):
-                k = grid[i, x, y0 - h + wy]
-                q = (wx * VIEW + wy) * s + k
-                lst[n] = q
-                n += k != 0
+        # 5 x 5 window: the in-grid cells of this position, from a table
+        p = x0 * height + y0
+        gi = gflat[i]
+        for m in range(wcount[p]):
+            k = gi[woff[p, m]]
+            lst[n] = wfeat[p, m] + k
+            n += k != 0
         # pooled: the border's blocks, then one entry per object
         for m in range(bcount[x0, y0]):
             lst[n] = blist[x0, y0, m]
             n += 1
-        hb = BIG // 2
-        base = VIEW * VIEW * s
         for m in range(nobj[i]):
-            x = objx[i, m]
-            y = objy[i, m]
-            lst[n] = base + (((x - x0 + hb) // POOL) * NB + (y - y0 + hb) // POOL) * s + grid[i, x, y]
+            c = objx[i, m] * height + objy[i, m]
+            lst[n] = pbase[p, c] + gi[c]
             n += 1
         for m in range(n):
             row[lst[m]] = 1.0
@@ -478,13 +503,14 @@ def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, blist, bcount,
 
 
 @batched
-def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj,
+def active_kernel(indices, vals, counts, rows, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase,
+                  bwords, objx, objy, nobj,
                   pooled, c_idx, c_val, c_n, c_key, c_stamp):
     """Sparse features of copies ``rows``: the cached lists, padding included."""
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
-        _ensure(i, grid, px, py, facing, inv, ver, bwords, objx, objy, nobj, pooled,
-                c_idx, c_val, c_n, c_key, c_stamp)
+        _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase, bwords, objx, objy, nobj,
+                pooled, c_idx, c_val, c_n, c_key, c_stamp)
         counts[j] = c_n[i]
         for m in range(indices.shape[1]):
             indices[j, m] = c_idx[i, m]

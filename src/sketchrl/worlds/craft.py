@@ -67,7 +67,6 @@ class CraftWorld(World):
         self._terminated = np.zeros(n, bool)
         self._goal = np.zeros(n, bool)
         self._all_rows = np.arange(n, dtype=np.int64)
-        self._gflat = self.grid.reshape(n, t.width * t.height)  # a view: the same memory
         self._woff, self._wfeat, self._wcount = K.window_table(t.width, t.height, s)
         self._pbase = K.pooled_table(t.width, t.height, s)
         self._bwords = K.border_words(t.width, t.height, t.border, s)
@@ -144,7 +143,8 @@ class CraftWorld(World):
         return rows
 
     def _state_args(self) -> tuple:
-        return (self.grid, self._gflat, self.px, self.py, self.facing, self.inventory, self._ver,
+        # the grid seen as (N, W * H): a view, made per call (a stored one would not survive pickling)
+        return (self.grid, self.grid.reshape(self.num_envs, -1), self.px, self.py, self.facing, self.inventory, self._ver,
                 self._woff, self._wfeat, self._wcount, self._pbase, self._bwords,
                 self._objx, self._objy, self._nobj, self._pooled,
                 self._c_idx, self._c_val, self._c_n, self._c_key, self._c_stamp)
@@ -163,7 +163,7 @@ class CraftWorld(World):
             lists = self._d_scratch
             if out is self._tracked:
                 self._tracked = None
-        K.dense_kernel.on(rows.shape[0])(out, rows, mode, self.grid, self._gflat, self.px, self.py, self.facing,
+        K.dense_kernel.on(rows.shape[0])(out, rows, mode, self.grid, self.grid.reshape(self.num_envs, -1), self.px, self.py, self.facing,
                                          self.inventory, self._ver, self._woff, self._wfeat, self._wcount,
                                          self._pbase, self._blist, self._bcount, self._objx, self._objy,
                                          self._nobj, lists, self._d_n, self._d_key)

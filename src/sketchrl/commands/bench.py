@@ -54,10 +54,16 @@ def measure(world: str, num_envs: int, seconds: float = 3.0, seed: int = 0,
     env = gym.make_vec(GYM_IDS[world], num_envs=num_envs, copy=False)
     env.reset(seed=seed)
     space = env.single_action_space
-    if not isinstance(space, gym.spaces.Discrete):
-        raise ValueError(f"bench times discrete worlds; {world} has {space}")
-    high = 4 if actions == "moves" else space.n
-    table = np.random.default_rng(seed).integers(0, high, size=(256, num_envs))
+    rng = np.random.default_rng(seed)
+    if isinstance(space, gym.spaces.Discrete):
+        high = 4 if actions == "moves" else space.n
+        ints = rng.integers(0, high, size=(256, num_envs))
+        table = [ints[k] for k in range(256)]
+    else:  # continuous control + stop flag (cliff): uniform controls, STOP with probability 1/50
+        control = space["control"]
+        table = [{"control": rng.uniform(control.low, control.high, (num_envs, *control.shape)).astype(control.dtype),
+                  "stop": (rng.random(num_envs) < (0.0 if actions == "moves" else 0.02)).astype(np.int64)}
+                 for _ in range(256)]
     for k in range(20):  # compile and warm caches
         env.step(table[k])
     steps, start, cpu_start = 0, time.perf_counter(), time.process_time()

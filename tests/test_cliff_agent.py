@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -14,6 +15,9 @@ from sketchrl.agents.continuous import GaussianModularAgent, GaussianSymbolPolic
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.continuous import ContinuousLearner, gae
 from sketchrl.training.returns import discounted_returns
+
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported
 
 
 def policies(s=3, f=5, h=7, a=2, seed=0):

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 
 import pytest
 
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; read when mujoco is imported
 pytest.importorskip("mujoco")
 
 from sketchrl.agents.continuous import GaussianModularAgent  # noqa: E402
@@ -47,3 +50,21 @@ def test_resumed_cliff_run_matches_the_uninterrupted_one(tmp_path):
     resumed = resume(tmp_path / "part", {"episodes": 24})
     for a, b in zip(whole.agent.parameters(), resumed.agent.parameters(), strict=True):
         assert a.detach().equal(b.detach())
+
+
+def test_eval_and_render_play_a_cliff_run(tmp_path):
+    from sketchrl.training.evaluate import evaluate, load_run
+    from sketchrl.training.render import render_episodes
+
+    Trainer(tiny("ac"), tmp_path / "run").train()
+    loaded = load_run(tmp_path / "run")
+    result = evaluate(loaded, ["path 0"], episodes=4, num_envs=2)
+    row = result["tasks"]["path 0"]
+    assert row["episodes"] == 4 and 0.0 <= row["success"] <= 1.0
+    greedy = evaluate(loaded, ["path 0"], episodes=2, num_envs=2, greedy=True)
+    assert greedy["tasks"]["path 0"]["episodes"] == 2
+    try:
+        out = render_episodes(loaded, "path 7", tmp_path / "ep.gif", fps=20)
+    except Exception as e:  # no usable OpenGL here
+        pytest.skip(f"no OpenGL context: {e}")
+    assert out["frames"] >= 2 and (tmp_path / "ep.gif").stat().st_size > 0

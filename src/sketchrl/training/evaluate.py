@@ -77,7 +77,10 @@ class ObsWriter:
         return ObsBatch(self.task, self.symbol, features=torch.from_numpy(self.feat))
 
 
-def choose(agent: Agent, obs: ObsBatch, generator: torch.Generator, greedy: bool) -> np.ndarray:
+def choose(agent: Agent, obs: ObsBatch, generator: torch.Generator, greedy: bool) -> np.ndarray | dict[str, np.ndarray]:
+    if getattr(agent, "continuous", False):  # Gaussian torques + STOP: the env's action dict
+        from sketchrl.agents.continuous import act
+        return act(agent.forward_policy(obs), generator, greedy)
     logits = agent.forward_policy(obs)
     if greedy:
         return logits.argmax(1).numpy()
@@ -92,8 +95,6 @@ def evaluate(loaded: LoadedRun, tasks: Sequence[str] | None = None, episodes: in
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     probe = loaded.make_env(1)
-    if probe.world.continuous:
-        raise ValueError(f"evaluating runs on the continuous {loaded.config.world!r} world is not supported yet")
     names = list(tasks) if tasks else list(probe.spec.task_names)
     for name in names:
         probe.spec.task_index(name)  # UnknownTaskError naming the known tasks

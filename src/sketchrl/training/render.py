@@ -35,8 +35,6 @@ def render_episodes(loaded: LoadedRun, task: str, out: Path | str, seed: int = 0
                     fps: float = 4.0, greedy: bool = False) -> dict[str, Any]:
     """Play ``episodes`` episodes of ``task`` and write them as one GIF (atomically)."""
     env = loaded.make_env(1, [task])
-    if env.world.continuous:
-        raise ValueError(f"rendering runs on the continuous {loaded.config.world!r} world is not supported yet")
     try:
         env.world.render_rgb  # noqa: B018 - presence check below
         env.reset(seed=env_seeds(seed, 0, 1))

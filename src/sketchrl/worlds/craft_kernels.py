@@ -69,7 +69,7 @@ def feature_size(num_slots: int) -> int:
 
 
 def dense_list_size(num_slots: int, width: int, height: int) -> int:
-    """Upper bound on the entries :func:`_emit_dense` writes (it may repeat pooled ones)."""
+    """Upper bound on the entries :func:`dense_kernel` lists per copy (pooled ones may repeat)."""
     return VIEW * VIEW + NB * NB + (width - 2) * (height - 2) + (num_slots - 1) + 2
 
 

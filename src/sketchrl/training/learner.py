@@ -56,13 +56,12 @@ class ActorCriticLearner:
                                                      batch.actor_mask)
         loss = actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
         t1 = clock()
-        self.optimizer.zero_grad(set_to_none=False)
+        self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:
             norm = float(torch.nn.utils.clip_grad_norm_(self.params, cfg.grad_clip))
         else:
-            norm = float(torch.linalg.vector_norm(torch.stack(
-                [torch.linalg.vector_norm(p.grad) for p in self.params if p.grad is not None])))
+            norm = float(torch.nn.utils.get_total_norm([p.grad for p in self.params if p.grad is not None]))
         t2 = clock()
         self.optimizer.step()
         t3 = clock()

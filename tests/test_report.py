@@ -19,12 +19,12 @@ MAZE_TASKS = ["room 1", "room 2"]
 
 def write_run(root: Path, name: str, world: str, agent: str, final: dict[str, float | None],
               rounds: int = 4, critic: str = "state+task", curriculum: str = "length+weight",
-              evaluation: dict | None = None) -> Path:
+              evaluation: dict | None = None, **extra) -> Path:
     """A run folder whose task rewards rise linearly to ``final`` over ``rounds`` rows."""
     path = root / name
     path.mkdir(parents=True)
     config = {"world": world, "agent": agent, "seed": 0, "critic": critic,
-              "curriculum": curriculum, "episodes": 3_000_000}
+              "curriculum": curriculum, "episodes": 3_000_000, "threads": 1, **extra}
     (path / "config.json").write_text(json.dumps(config))
     lines = []
     for k in range(1, rounds + 1):
@@ -57,6 +57,7 @@ def runs(tmp_path):
         write_run(root, "craft-curriculum-none", "craft", "modular",
                   {"make plank": 0.6, "make stick": 0.0, "get gem": 0.0}, curriculum="none"),
         write_run(root, "maze-modular", "maze", "modular", {"room 1": 0.8, "room 2": 0.6}),
+        write_run(root, "maze-modular-ent0", "maze", "modular", {"room 1": 0.9, "room 2": 0.9}, entropy_coef=0.0),
     ]
     return paths
 
@@ -87,6 +88,11 @@ def test_report_writes_valid_figures_and_the_right_numbers(runs, tmp_path):
     # per-task table: plank row shows each craft run's final value and the paper's 0.95
     plank = next(line for line in lines if line.startswith("| make plank |"))
     assert plank.split("|")[2].strip() == "0.900" and plank.rstrip(" |").endswith("0.95")
+    # a run off the paper's settings says so, keeps the paper's number as its target, gets its own figure
+    ent0 = next(line for line in lines if line.startswith("| maze-modular-ent0 |"))
+    assert "| entropy_coef=0.0 |" in ent0 and "| 0.900 | – | 0.79 | +0.110 |" in ent0
+    assert "compare_maze__entropy_coef_0.0.png" in names
+    assert "| paper |" in maze
     gem = next(line for line in lines if line.startswith("| get gem |"))
     assert gem.split("|")[3].strip() == "–"  # joint never drew it
 

@@ -62,6 +62,15 @@ def _presets() -> dict[str, Preset]:
 #: every paper run by name; craft-modular is also the state+task critic and length+weight curriculum point
 PRESETS: Mapping[str, Preset] = _presets()
 
+#: runs that deviate from the paper's settings on purpose, to explain a gap (see benchmarks/RESULTS.md):
+#: the maze agents with the entropy bonus off (with it, every maze agent's policy drifts to uniform
+#: before the first reward and stays at 0)
+DEVIATIONS: Mapping[str, Preset] = {
+    f"maze-{agent}-ent0": Preset(f"maze-{agent}-ent0", "maze", agent, {"entropy_coef": "0"},
+                                 "Figure 4b, entropy bonus off")
+    for agent in ("modular", "joint", "independent")
+}
+
 #: the order to spend a small machine on (the trainer's own runs first cover craft-modular)
 PRIORITY: tuple[str, ...] = (
     "craft-joint", "craft-independent", "maze-modular", "maze-joint", "maze-independent",
@@ -71,9 +80,11 @@ PRIORITY: tuple[str, ...] = (
 
 
 def preset(name: str) -> Preset:
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
-    return PRESETS[name]
+    """A paper preset or a deliberate deviation, by name."""
+    known = {**PRESETS, **DEVIATIONS}
+    if name not in known:
+        raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(known)}")
+    return known[name]
 
 
 def copy_summary(run_dir: Path, dest: Path) -> list[Path]:
@@ -94,14 +105,14 @@ def copy_summary(run_dir: Path, dest: Path) -> list[Path]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sketchrl.experiments.presets", description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", help="presets (default: all, in priority order)")
+    parser.add_argument("names", nargs="*", help="presets (default: all, in priority order, then the deviations)")
     parser.add_argument("--out-root", default="runs", help="parent folder of the run folders (default: runs)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--copy-summaries", nargs=2, metavar=("RUNS_DIR", "DEST"),
                         help="copy config/metrics/eval of each preset's run from RUNS_DIR into DEST")
     args = parser.parse_args(argv)
     try:
-        names = [preset(n).name for n in args.names] or list(PRIORITY)
+        names = [preset(n).name for n in args.names] or [*PRIORITY, *DEVIATIONS]
     except ValueError as e:
         parser.error(str(e))
     if args.copy_summaries:
@@ -112,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(path)
         return 0
     for name in names:
-        print(PRESETS[name].command(args.out_root, args.seed))
+        print(preset(name).command(args.out_root, args.seed))
     return 0
 
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sketchrl.experiments import figures, reference, tables
-from sketchrl.experiments.runs import DEFAULT_CRITIC, DEFAULT_CURRICULUM, Run
+from sketchrl.experiments.runs import Run
 
 ABLATIONS = {
-    "critic": ("Critic ablation, craft (Figure 5a)", DEFAULT_CURRICULUM, "curriculum"),
-    "curriculum": ("Curriculum ablation, craft (Figure 5b)", DEFAULT_CRITIC, "critic"),
+    "critic": "Critic ablation, craft (Figure 5a)",
+    "curriculum": "Curriculum ablation, craft (Figure 5b)",
 }
 
 
@@ -38,15 +38,23 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
-def _is_paper_method(run: Run) -> bool:
-    return run.critic == DEFAULT_CRITIC and run.curriculum == DEFAULT_CURRICULUM
+def comparison_groups(runs: Sequence[Run], world: str) -> dict[str, list[Run]]:
+    """Runs of ``world`` to compare across agents, keyed by their shared variant ('' = the paper's settings).
+
+    Variants that change the critic or the curriculum belong to the ablation figures instead.
+    """
+    groups: dict[str, list[Run]] = {}
+    for run in runs:
+        dev = run.deviations()
+        if run.world == world and "critic" not in dev and "curriculum" not in dev:
+            groups.setdefault(run.variant, []).append(run)
+    return groups
 
 
 def ablation_runs(runs: Sequence[Run], field_name: str) -> list[Run]:
-    """Craft modular runs for one ablation figure: those varying ``field_name``, the other at the paper's value."""
-    _, other_default, other = ABLATIONS[field_name]
+    """Craft modular runs for one ablation figure: those varying only ``field_name`` from the paper's settings."""
     chosen = [r for r in runs if r.world == "craft" and r.agent == "modular"
-              and getattr(r, other) == other_default]
+              and set(r.deviations()) <= {field_name}]
     if len({getattr(r, field_name) for r in chosen}) < 2:
         return []
     return chosen
@@ -65,19 +73,19 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
     worlds = list(dict.fromkeys(r.world for r in runs))
     for world in worlds:
         in_world = [r for r in runs if r.world == world]
-        compared = [r for r in in_world if _is_paper_method(r)]
         md += [f"## {world}", ""]
-        if compared:
+        for variant, compared in comparison_groups(runs, world).items():
             figure = {"craft": "Figure 4a", "maze": "Figure 4b"}.get(world, "")
+            name = f"compare_{_safe(world)}" + (f"__{_safe(variant)}" if variant else "")
+            title = f"{world}: agents compared" + (f" ({figure})" if figure else "")
             path = figures.plot_comparison(
-                compared, out / f"compare_{_safe(world)}.png",
-                f"{world}: agents compared" + (f" ({figure})" if figure else ""),
+                compared, out / f"{name}.png", title + (f"\n{variant}" if variant else ""),
                 name_of=lambda r: reference.label(r.agent), reference_of=tables.run_reference)
             report.figures.append(path)
-            md += [f"![{world} comparison]({path.name})", ""]
+            md += [f"![{world} comparison {variant}]({path.name})", ""]
         md += ["Final per-task reward (last logged round):", "", tables.task_table(in_world), ""]
 
-    for field_name, (title, _, _) in ABLATIONS.items():
+    for field_name, title in ABLATIONS.items():
         chosen = ablation_runs(runs, field_name)
         if not chosen:
             continue

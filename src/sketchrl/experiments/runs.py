@@ -18,14 +18,18 @@ from typing import Any
 import numpy as np
 
 from sketchrl.training import runs as run_files
+from sketchrl.training.config import TrainConfig
 
 CONFIG_FILE = run_files.CONFIG
 METRICS_FILE = run_files.METRICS
 EVAL_FILE = run_files.EVAL
 
-#: config values a run takes when its config does not name them
-DEFAULT_CRITIC = "state+task"
-DEFAULT_CURRICULUM = "length+weight"
+#: the trainer's defaults (the paper's settings)
+DEFAULTS: dict[str, Any] = TrainConfig().to_dict()
+DEFAULT_CRITIC: str = DEFAULTS["critic"]
+DEFAULT_CURRICULUM: str = DEFAULTS["curriculum"]
+#: config keys that name the run or only change its speed, never a "variant"
+NEUTRAL_KEYS = frozenset({"world", "agent", "seed", "episodes", "progress", "tensorboard", "threads"})
 
 
 class RunFolderError(ValueError):
@@ -112,15 +116,15 @@ class Run:
         value = self._get("max_episodes", self._get("episodes"))
         return None if value is None else int(value)
 
+    def deviations(self) -> dict[str, Any]:
+        """Settings that differ from the paper's (the trainer's defaults), run-naming keys aside."""
+        return {k: v for k, v in self.config.items()
+                if k in DEFAULTS and k not in NEUTRAL_KEYS and v != DEFAULTS[k]}
+
     @property
     def variant(self) -> str:
-        """``critic=... curriculum=...`` where they differ from the paper's method, else ''."""
-        parts = []
-        if self.critic != DEFAULT_CRITIC:
-            parts.append(f"critic={self.critic}")
-        if self.curriculum != DEFAULT_CURRICULUM:
-            parts.append(f"curriculum={self.curriculum}")
-        return " ".join(parts)
+        """``key=value`` for every setting that differs from the paper's, else ''."""
+        return " ".join(f"{k}={v}" for k, v in self.deviations().items())
 
     # --- curves -----------------------------------------------------------
     def episodes(self) -> np.ndarray:

@@ -156,9 +156,9 @@ class CliffWorld(World):
         self.alive_weight = float(alive_weight)
         self.fall_penalty = float(fall_penalty)
         self.goal_reward = float(goal_reward)
-        self.num_threads = int(num_threads or min(2, os.cpu_count() or 1))
-        if self.num_threads < 1:
+        if num_threads is not None and num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
+        self.num_threads = int(num_threads) if num_threads is not None else min(2, os.cpu_count() or 1)
         self.render_size = render_size
         n = self.num_envs
 
@@ -178,8 +178,7 @@ class CliffWorld(World):
         self.top = cfg.path_height
         self.feature_size = cliff_path.feature_size(self.nq, self.nv, cfg.lookahead_points)
 
-        table, lengths = spec.sketch_table()
-        self.task_lengths = lengths
+        self.task_lengths = spec.sketch_table()[1]
         self.task_dirs = np.zeros((len(spec.tasks), k, 2))
         for t, task in enumerate(spec.tasks):
             for j, symbol in enumerate(task.sketch):

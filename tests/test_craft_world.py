@@ -369,3 +369,41 @@ def test_refresh_after_editing_by_hand():
     w.write_features(out)
     assert np.array_equal(out[0], reference_features(w, 0))
     assert out[0, (2 * 5 + 1) * 21 + w.tables.slot("gem")] == 1 and out[0, 1050 + w.tables.slot("rope")] == 2
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ('station = "toolshed"\noutput = "plank"', 'station = "wood"\noutput = "plank"',
+     r"\[recipes\[0\]\.station\] 'wood' is not a station"),
+    ('inputs = { wood = 1 }', 'inputs = { wood = 0 }', r"\[recipes\[0\]\.inputs\.wood\] expected a count >= 1, got 0"),
+    ('clears = "water"', 'clears = "boundary"', r"\[tools\[0\]\.clears\] the border kind 'boundary' cannot be cleared"),
+    ('kind = "iron"\ncount = 4', 'kind = "iron"\ncount = 60', r"\[generation\.place\] \d+ cells needed"),
+    ('facing = "DOWN"', 'facing = "NORTH"', r"\[generation\.facing\] expected one of DOWN, UP, LEFT, RIGHT"),
+    ('stations = ["toolshed", "workbench", "factory"]', 'stations = ["toolshed", "workbench", "wood"]',
+     r"\['wood'\] listed both as stations and primitives"),
+])
+def test_more_bad_world_files(tmp_path, old, new, message):
+    with pytest.raises(WorldFileError, match=message):
+        make_world("craft", 1, str(_bad_file(tmp_path, old, new)))
+
+
+def test_a_new_recipe_book_needs_no_code(tmp_path):
+    """A fourth station and a recipe with a count of 2, added in the world file only."""
+    text = builtin_world_path("craft").read_text()
+    text = text.replace('"gold", "gem",\n', '"gold", "gem", "oven",\n', 1)
+    text = text.replace('stations = ["toolshed", "workbench", "factory"]',
+                        'stations = ["toolshed", "workbench", "factory", "oven"]')
+    text = text.replace("[[tools]]", '[[recipes]]\nstation = "oven"\noutput = "ladder"\ninputs = { stick = 2 }\n\n[[tools]]', 1)
+    path = tmp_path / "oven.toml"
+    path.write_text(text)
+    w = make_world("craft", 1, str(path))
+    t = w.tables
+    assert t.num_slots == 22 and w.feature_size == 2 * 25 * 22 + 22 + 5
+    w.grid[:] = 0
+    w.grid[0, 0, :] = w.grid[0, -1, :] = w.grid[0, :, 0] = w.grid[0, :, -1] = t.border
+    w.grid[0, 4, 3] = t.slot("oven")
+    w.px[:], w.py[:], w.facing[:] = 4, 4, DOWN
+    w.inventory[:] = 0
+    w.inventory[0, t.slot("stick")] = 3
+    w.refresh()
+    act(w, USE)
+    assert w.inventory_of(0) == {"stick": 1, "ladder": 1}

@@ -56,9 +56,11 @@ def test_sparse_and_dense_give_the_same_logits_values_and_gradients():
         agent.zero_grad()
         logits, value = agent.forward_policy(obs), agent.value(obs)
         (logits.square().sum() + value.sum() * 3).backward()
-        out.append((logits.detach(), value.detach(), [p.grad.clone() for p in agent.parameters()]))
+        grads = [p.grad.to_dense() if p.grad.is_sparse else p.grad.clone() for p in agent.parameters()]
+        out.append((logits.detach(), value.detach(), grads))
     torch.testing.assert_close(out[0][0], out[1][0])
     torch.testing.assert_close(out[0][1], out[1][1])
+    assert agent.policies.w1.grad.is_sparse  # the sparse path hands the optimiser only the rows it read
     for g_dense, g_sparse in zip(out[0][2], out[1][2], strict=True):
         torch.testing.assert_close(g_dense, g_sparse)
 

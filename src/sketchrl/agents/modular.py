@@ -51,7 +51,7 @@ class SymbolMLPs(nn.Module):
         sym = obs.symbol
         if obs.sparse:
             pre = sparse_linear(self.w1, obs.active_indices, obs.active_values, obs.active_counts,
-                                sym * self.feature_size)
+                                sym * self.feature_size, sparse_grad=True)
             return torch.relu(pre + self.b1[sym])
         x = obs.features
         w1 = self.w1.view(self.num_symbols, self.feature_size, self.hidden)

@@ -45,37 +45,83 @@ def _backward(indices, values, counts, offset, grad_out, grad_weight):
                 gw[h] += v * g[h]
 
 
+@nb.njit(cache=True)
+def _touched_rows(indices, counts, offset, num_rows, position):
+    """Sorted weight rows read by the batch; ``position[row]`` = its place in that list."""
+    seen = np.zeros(num_rows, np.bool_)
+    n = 0
+    for b in range(indices.shape[0]):
+        for k in range(counts[b]):
+            r = offset[b] + indices[b, k]
+            if not seen[r]:
+                seen[r] = True
+                n += 1
+    rows = np.empty(n, np.int64)
+    j = 0
+    for r in range(num_rows):
+        if seen[r]:
+            rows[j] = r
+            position[r] = j
+            j += 1
+    return rows
+
+
+@nb.njit(cache=True)
+def _backward_rows(indices, values, counts, offset, position, grad_out, grad_rows):
+    hidden = grad_out.shape[1]
+    for b in range(grad_out.shape[0]):
+        g = grad_out[b]
+        base = offset[b]
+        for k in range(counts[b]):
+            v = values[b, k]
+            gw = grad_rows[position[base + indices[b, k]]]
+            for h in range(hidden):
+                gw[h] += v * g[h]
+
+
 class _SparseLinear(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, weight, indices, values, counts, offset):  # type: ignore[override]
+    def forward(ctx, weight, indices, values, counts, offset, sparse_grad):  # type: ignore[override]
         out = torch.empty(indices.shape[0], weight.shape[1], dtype=weight.dtype)
         _forward(indices.numpy(), values.numpy(), counts.numpy(), offset.numpy(),
                  weight.detach().numpy(), out.numpy())
         ctx.save_for_backward(indices, values, counts, offset)
         ctx.weight_shape = weight.shape
+        ctx.sparse_grad = sparse_grad
         return out
 
     @staticmethod
     def backward(ctx, grad_out):  # type: ignore[override]
         indices, values, counts, offset = ctx.saved_tensors
-        grad_weight = torch.zeros(ctx.weight_shape, dtype=grad_out.dtype)
-        _backward(indices.numpy(), values.numpy(), counts.numpy(), offset.numpy(),
-                  grad_out.contiguous().numpy(), grad_weight.numpy())
-        return grad_weight, None, None, None, None
+        args = indices.numpy(), values.numpy(), counts.numpy(), offset.numpy()
+        g = grad_out.contiguous().numpy()
+        if not ctx.sparse_grad:
+            grad_weight = torch.zeros(ctx.weight_shape, dtype=grad_out.dtype)
+            _backward(*args, g, grad_weight.numpy())
+            return grad_weight, None, None, None, None, None
+        position = np.zeros(ctx.weight_shape[0], np.int64)
+        rows = _touched_rows(args[0], args[2], args[3], ctx.weight_shape[0], position)
+        grad_rows = torch.zeros(len(rows), ctx.weight_shape[1], dtype=grad_out.dtype)
+        _backward_rows(*args, position, g, grad_rows.numpy())
+        grad_weight = torch.sparse_coo_tensor(torch.from_numpy(rows)[None], grad_rows, ctx.weight_shape,
+                                              is_coalesced=True, check_invariants=False)
+        return grad_weight, None, None, None, None, None
 
 
 def sparse_linear(weight: torch.Tensor, indices: torch.Tensor, values: torch.Tensor,
-                  counts: torch.Tensor | None, offset: torch.Tensor) -> torch.Tensor:
+                  counts: torch.Tensor | None, offset: torch.Tensor, sparse_grad: bool = False) -> torch.Tensor:
     """(B, H): row b = sum_k values[b, k] * weight[offset[b] + indices[b, k]] over k < counts[b].
 
     ``weight`` float32 (R, H) (gradients flow to it); ``indices`` int32/int64 (B, K);
     ``values`` float32 (B, K); ``counts`` int32 (B,) or None (all K slots);
-    ``offset`` int64 (B,).
+    ``offset`` int64 (B,). ``sparse_grad``: the weight's gradient is a coalesced
+    sparse COO tensor holding only the rows the batch read (few: ~15 % of the
+    craft agent's first layer), for :class:`sketchrl.training.optim.LazyRMSprop`.
     """
     if counts is None:
         counts = torch.full((indices.shape[0],), indices.shape[1], dtype=torch.int32)
     return _SparseLinear.apply(weight, indices.contiguous(), values.contiguous(),
-                               counts.contiguous(), offset.contiguous())
+                               counts.contiguous(), offset.contiguous(), sparse_grad)
 
 
 def dense_to_sparse(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

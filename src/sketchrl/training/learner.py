@@ -7,7 +7,8 @@ For a batch of transitions with Monte-Carlo returns R:
   transitions whose STOP was not forced (forced stops get no gradient, but
   their episode's return already flowed into the earlier steps' R);
 * critic loss ``critic_coef * sum (R - V(s))^2`` over all transitions;
-* RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm).
+* RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm);
+  sparse first-layer gradients are applied row-lazily (:mod:`sketchrl.training.optim`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 
 from sketchrl.agents.base import Agent
 from sketchrl.training.config import TrainConfig
+from sketchrl.training.optim import LazyRMSprop, clip_grad_norm
 from sketchrl.training.sampler import Batch
 
 
@@ -42,8 +44,8 @@ class ActorCriticLearner:
         self.agent = agent
         self.config = config
         self.params = [p for p in agent.parameters() if p.requires_grad]
-        self.optimizer = torch.optim.RMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
-                                             eps=config.rmsprop_eps)
+        self.optimizer = LazyRMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
+                                     eps=config.rmsprop_eps)
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
 
     def update(self, batch: Batch) -> dict[str, float]:
@@ -58,10 +60,7 @@ class ActorCriticLearner:
         t1 = clock()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        if cfg.grad_clip > 0:
-            norm = float(torch.nn.utils.clip_grad_norm_(self.params, cfg.grad_clip))
-        else:
-            norm = float(torch.nn.utils.get_total_norm([p.grad for p in self.params if p.grad is not None]))
+        norm = clip_grad_norm(self.params, cfg.grad_clip)
         t2 = clock()
         self.optimizer.step()
         t3 = clock()

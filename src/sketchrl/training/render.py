@@ -36,7 +36,6 @@ def render_episodes(loaded: LoadedRun, task: str, out: Path | str, seed: int = 0
     """Play ``episodes`` episodes of ``task`` and write them as one GIF (atomically)."""
     env = loaded.make_env(1, [task])
     try:
-        env.world.render_rgb  # noqa: B018 - presence check below
         env.reset(seed=env_seeds(seed, 0, 1))
         env.world.render_rgb(0)
     except NotImplementedError:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -85,7 +85,6 @@ class Timers:
     env: float = 0.0
     forward: float = 0.0
     batch: float = 0.0
-    extra: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, float]:
         return {"sample_env": self.env, "sample_forward": self.forward, "sample_batch": self.batch}

@@ -9,6 +9,7 @@ import torch
 from sketchrl.agents.base import ObsBatch, SpecInfo, build_agent
 from sketchrl.agents.independent import IndependentAgent
 from sketchrl.agents.joint import JointAgent, sketch_onehot
+from sketchrl.agents.modular import SymbolMLPs
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.spec import parse_world_spec
 from sketchrl.training.config import TrainConfig
@@ -78,6 +79,12 @@ def test_joint_sparse_and_dense_inputs_give_the_same_logits():
     values, indices = torch.sort(features, dim=1, descending=True)  # nonzeros first, zeros = padding
     sparse = ObsBatch(task=task, symbol=torch.zeros_like(task), active_indices=indices, active_values=values)
     torch.testing.assert_close(agent.forward_policy(dense), agent.forward_policy(sparse))
+    # the fast forward is the plain MLP over the written-out input (features ++ sketch one-hot)
+    plain = SymbolMLPs(1, agent.input_size, 128, info.num_actions, -3.0, torch.Generator())
+    plain.load_state_dict(agent.policy.state_dict())
+    for obs in (dense, sparse):
+        torch.testing.assert_close(agent.forward_policy(obs), plain(agent.policy_input(obs)))
+    assert agent.policy_input(dense).features.shape == (6, agent.input_size)
     # with counts (the sampler's form): padding past each row's count is never read
     counts = (features != 0).sum(1).to(torch.int32)
     junk = torch.where(torch.arange(3) < counts.unsqueeze(1), indices, torch.full_like(indices, 2))

@@ -48,8 +48,9 @@ def test_independent_runs_on_collapsed_sketches_with_a_100_step_subtask_cap(monk
     assert trainer.agent.policies.num_symbols == 4
     joint = Trainer(config(world_file, "joint"), tmp_path / "joint")
     assert not joint.env.collapse_sketches and joint.env.max_subtask_steps == 15
-    # corridor: 9 features + 2 sketch positions x 2 symbols
-    assert joint.agent.input_size == 9 + 2 * 2
+    # corridor: its features + 2 sketch positions x 2 symbols
+    assert joint.env.spec.max_sketch_length == 2 and len(joint.env.spec.symbols) == 2
+    assert joint.agent.input_size == joint.env.world.feature_size + 2 * 2
 
 
 def test_joint_resume_continues_from_the_checkpoint(monkeypatch, tmp_path):

@@ -7,8 +7,12 @@ a one-hot encoding of the task's whole sketch: ``max_sketch_length`` positions x
 sketch's end). Both sizes come from the sketch table of the world file, so a
 world file with longer sketches or more symbols gives a wider input.
 
-It is the modular agent's MLP stack with a single "symbol", fed the widened
-input; critics and STOP rules are the same as the modular agent's. The policy is
+It is the modular agent's MLP stack with a single "symbol" over the widened
+input; critics and STOP rules are the same as the modular agent's. The forward
+pass never builds the widened rows: the first layer is the features' product
+(sparse or dense) plus the per-task product of the sketch one-hot with the
+sketch part of the weight, ``(code @ W1[F:])[task]`` (a (tasks x H) table), which
+is the same function with a handful of tensor operations per batch. The policy is
 not told the sketch pointer; like the modular agent it sees only features (and
 here the sketch).
 """
@@ -21,6 +25,7 @@ import torch
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.critic import Critic
 from sketchrl.agents.modular import SymbolMLPs
+from sketchrl.agents.sparse import sparse_linear
 from sketchrl.training.config import TrainConfig
 
 
@@ -36,6 +41,30 @@ def sketch_onehot(sketch_table: np.ndarray, num_symbols: int) -> np.ndarray:
     task, pos = np.nonzero(table >= 0)
     out[task, pos * num_symbols + table[task, pos]] = 1.0
     return out
+
+
+class SketchConditionedMLP(SymbolMLPs):
+    """One MLP over ``features ++ sketch_code[task]``; parameters as ``SymbolMLPs(1, F + C, ...)``."""
+
+    def __init__(self, feature_size: int, sketch_code: torch.Tensor, hidden: int, num_actions: int,
+                 stop_bias: float, generator: torch.Generator):
+        super().__init__(1, feature_size + sketch_code.shape[1], hidden, num_actions, stop_bias, generator)
+        self.features_only = feature_size
+        self.register_buffer("sketch_code", sketch_code, persistent=False)
+
+    def hidden_layer(self, obs: ObsBatch) -> torch.Tensor:
+        f = self.features_only
+        sketch = (self.sketch_code @ self.w1[f:])[obs.task]
+        if obs.sparse:
+            offset = torch.zeros(len(obs), dtype=torch.int64)
+            pre = sparse_linear(self.w1, obs.active_indices, obs.active_values, obs.active_counts, offset)
+        else:
+            pre = obs.features @ self.w1[:f]
+        return torch.relu(pre + sketch + self.b1[0])
+
+    def forward(self, obs: ObsBatch) -> torch.Tensor:
+        """Logits (B, A) of the raw observation (features only; the sketch comes from ``obs.task``)."""
+        return self.hidden_layer(obs) @ self.w2 + self.b2[0]
 
 
 class JointAgent(Agent):
@@ -63,11 +92,15 @@ class JointAgent(Agent):
         self.register_buffer("sketch_lengths", torch.from_numpy(np.asarray(info.sketch_lengths, np.int64)),
                              persistent=False)
         gen = torch.Generator().manual_seed(int(config.seed))
-        self.policy = SymbolMLPs(1, self.input_size, config.hidden, info.num_actions, config.stop_bias, gen)
+        self.policy = SketchConditionedMLP(info.feature_size, torch.from_numpy(code), config.hidden,
+                                           info.num_actions, config.stop_bias, gen)
         self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
 
     def policy_input(self, obs: ObsBatch) -> ObsBatch:
         """The observation with the sketch one-hot appended, under the single symbol 0.
+
+        The policy's input written out (for checks and tools; the forward pass
+        computes the same product without building it).
 
         Sparse rows get the sketch's slots written right after their own
         ``counts`` active entries (over padding), so ``counts`` stays exact.
@@ -94,7 +127,7 @@ class JointAgent(Agent):
                         active_counts=counts)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
-        return self.policy(self.policy_input(obs))
+        return self.policy(obs)
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
         return self.critic(obs)

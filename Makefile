@@ -21,10 +21,10 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/sketchrl demo
+	out=runs/quickstart-$$(date +%Y%m%d-%H%M%S) && $(BIN)/sketchrl train --world craft --episodes 500000 --out $$out && $(BIN)/sketchrl eval $$out --episodes 200 && $(BIN)/sketchrl report $$out --out $$out/report
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

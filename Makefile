@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	out=runs/quickstart-$$(date +%Y%m%d-%H%M%S) && $(BIN)/sketchrl train --world craft --episodes 500000 --out $$out && $(BIN)/sketchrl eval $$out --episodes 200 && $(BIN)/sketchrl report $$out --out $$out/report
+	out=runs/quickstart-$$(date +%Y%m%d-%H%M%S) && $(BIN)/sketchrl train --world craft --episodes 700000 --out $$out && $(BIN)/sketchrl eval $$out --episodes 200 && $(BIN)/sketchrl report $$out --out $$out/report
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -83,6 +83,8 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
                 name_of=lambda r: reference.label(r.agent), reference_of=tables.run_reference)
             report.figures.append(path)
             md += [f"![{world} comparison {variant}]({path.name})", ""]
+            if len(compared) > 1:
+                md += [tables.budget_table(compared), ""]
         md += ["Final per-task reward (last logged round):", "", tables.task_table(in_world), ""]
 
     for field_name, title in ABLATIONS.items():

@@ -144,6 +144,12 @@ class Run:
     def task_curve(self, task: str) -> np.ndarray:
         return np.array([_number((r.get("task_reward") or {}).get(task)) for r in self.metrics])
 
+    def reward_at(self, episodes: float) -> float:
+        """Mean reward of the last round logged at or before ``episodes`` (NaN before the first round)."""
+        x = self.episodes()
+        k = int(np.searchsorted(x, episodes, side="right")) - 1
+        return math.nan if k < 0 else float(self.mean_rewards()[k])
+
     # --- final numbers --------------------------------------------------------
     @property
     def final_episodes(self) -> int:

@@ -73,15 +73,31 @@ def task_table(runs: Sequence[Run]) -> str:
     return _markdown(header, rows)
 
 
+def common_budget(runs: Sequence[Run]) -> int:
+    """The episode count every run has reached (the smallest final count)."""
+    return min(r.final_episodes for r in runs)
+
+
+def budget_table(runs: Sequence[Run]) -> str:
+    """Each run's mean reward at the episode count all of them reached (fair for partial runs)."""
+    common = common_budget(runs)
+    rows = [[run.name, reference.label(run.agent), run.variant or "paper", fmt(run.reward_at(common))]
+            for run in runs]
+    return _markdown(["run", "agent", "variant", f"mean reward at {common:,} episodes"], rows)
+
+
 def ablation_table(runs: Sequence[Run], field: str) -> str:
     """Craft modular runs differing in ``field`` ('critic' or 'curriculum'), in the paper's order."""
     paper = reference.CRITIC_ABLATION if field == "critic" else reference.CURRICULUM_ABLATION
     order = {name: i for i, name in enumerate(paper)}
     ordered = sorted(runs, key=lambda r: order.get(getattr(r, field), len(order)))
+    common = common_budget(runs)
     rows = []
     for run in ordered:
         value = getattr(run, field)
         ref = paper.get(value)
         rows.append([reference.label(value), run.name, f"{run.final_episodes:,}",
-                     fmt(run.final_mean_reward), fmt(ref, 2), fmt_gap(run.final_mean_reward, ref)])
-    return _markdown([field, "run", "episodes", "mean reward (last round)", "paper @3M", "gap"], rows)
+                     fmt(run.final_mean_reward), fmt(run.reward_at(common)), fmt(ref, 2),
+                     fmt_gap(run.final_mean_reward, ref)])
+    return _markdown([field, "run", "episodes", "mean reward (last round)", f"at {common:,} episodes",
+                      "paper @3M", "gap"], rows)

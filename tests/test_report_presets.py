@@ -46,3 +46,6 @@ def test_copy_summary_keeps_only_the_summary_files(tmp_path):
     assert sorted(p.name for p in copied) == ["config.json", "metrics.jsonl"]
     assert sorted(p.name for p in dest.iterdir()) == ["config.json", "metrics.jsonl"]
     assert (dest / "metrics.jsonl").read_text() == (run / "metrics.jsonl").read_text()
+    (run / "metrics.jsonl").write_text("")  # a run that has not finished its first round
+    assert copy_summary(run, tmp_path / "paper_runs" / "fresh") == []
+    assert not (tmp_path / "paper_runs" / "fresh").exists()

@@ -88,9 +88,15 @@ def preset(name: str) -> Preset:
 
 
 def copy_summary(run_dir: Path, dest: Path) -> list[Path]:
-    """Copy a run's summary files (those present) into ``dest``; returns the copies."""
+    """Copy a run's summary files (those present) into ``dest``; returns the copies.
+
+    A run that has not logged a round yet is skipped (nothing to report).
+    """
     if not (run_dir / run_files.CONFIG).is_file():
         raise FileNotFoundError(f"{run_dir}: not a run folder (no {run_files.CONFIG})")
+    metrics = run_dir / run_files.METRICS
+    if not metrics.is_file() or not metrics.read_text().strip():
+        return []
     dest.mkdir(parents=True, exist_ok=True)
     copied = []
     for name in SUMMARY_FILES:

@@ -32,22 +32,7 @@ MAX_SUBTASK_STEPS = 15
 
 
 @nb.njit(cache=True)
-def _begin(actions, stop_action, active, sub_steps, max_sub, is_stop, forced, acting):
-    for i in range(actions.shape[0]):
-        if not active[i]:
-            is_stop[i] = False
-            forced[i] = False
-            acting[i] = False
-            continue
-        f = sub_steps[i] >= max_sub
-        s = f or actions[i] == stop_action
-        forced[i] = f and actions[i] != stop_action
-        is_stop[i] = s
-        acting[i] = not s
-
-
-@nb.njit(cache=True)
-def _begin_stop_flags(stop_requested, active, sub_steps, max_sub, is_stop, forced, acting):
+def _begin(stop_requested, active, sub_steps, max_sub, is_stop, forced, acting):
     for i in range(stop_requested.shape[0]):
         if not active[i]:
             is_stop[i] = False
@@ -174,6 +159,7 @@ class SketchVecEnv:
         self.set_task_weights(tasks, weights)
 
         self._all = np.ones(n, bool)
+        self._stop_requested = np.zeros(n, bool)
         self._is_stop = np.zeros(n, bool)
         self._forced = np.zeros(n, bool)
         self._acting = np.zeros(n, bool)
@@ -240,14 +226,11 @@ class SketchVecEnv:
         _symbols(self.task, self.pointer, self.sketch_table, self.sketch_lengths, self._symbol_before)
         if self.world.continuous:
             stop = self._check_continuous(actions)
-            _begin_stop_flags(stop, active, self.sub_steps, self.max_subtask_steps,
-                              self._is_stop, self._forced, self._acting)
             world_actions = actions["control"]
         else:
-            actions = self._check_discrete(actions, n)
-            _begin(actions, self.stop_action, active, self.sub_steps, self.max_subtask_steps,
-                   self._is_stop, self._forced, self._acting)
-            world_actions = actions
+            world_actions = self._check_discrete(actions, n)
+            stop = np.equal(world_actions, self.stop_action, out=self._stop_requested)
+        _begin(stop, active, self.sub_steps, self.max_subtask_steps, self._is_stop, self._forced, self._acting)
         world_reward, world_terminated = self.world.step(world_actions, self._acting)
         goal = self.world.goal_reached(self.task)
         _end(active, self._is_stop, world_reward, world_terminated, goal, float(self.world.goal_reward),

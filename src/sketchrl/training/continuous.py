@@ -23,7 +23,6 @@ Two updates (``--update``):
 
 from __future__ import annotations
 
-import math
 import time
 
 import numba as nb
@@ -35,7 +34,7 @@ from sketchrl.agents.base import Agent, ObsBatch
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.training.config import UPDATES, TrainConfig
 from sketchrl.training.returns import gather_episodes
-from sketchrl.training.sampler import Batch, Timers, env_seeds
+from sketchrl.training.sampler import Batch, RingSampler
 
 
 class ContinuousBatch(Batch):
@@ -47,89 +46,29 @@ class ContinuousBatch(Batch):
         self.reward = reward  # float32 (B,)
 
 
-class ContinuousSampler:
+class ContinuousSampler(RingSampler):
     """N copies of a continuous sketch env stepped in lockstep (one agent forward per step)."""
 
     def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float, min_transitions: int):
         if not env.world.continuous:
             raise ValueError(f"the continuous sampler needs a continuous world; {env.world.name!r} is discrete")
-        self.env = env
-        self.world = env.world
-        self.generator = generator
-        self.gamma = float(gamma)
-        n = self.n = env.num_envs
+        super().__init__(env, generator, gamma, min_transitions)
+        cap, n = self.cap, self.n
         a = self.num_controls = int(np.prod(self.world.control_space().shape))
-        self.cap = cap = 2 * env.max_steps + math.ceil(min_transitions / n) + 2
         self.feat_buf = np.zeros((cap, n, self.world.feature_size), np.float32)
-        self.task_buf = np.zeros((cap, n), np.int64)
-        self.sym_buf = np.zeros((cap, n), np.int64)
         self.ctrl_buf = np.zeros((cap, n, a), np.float32)
         self.stop_buf = np.zeros((cap, n), np.int64)
-        self.rew_buf = np.zeros((cap, n), np.float32)
-        self.forced_buf = np.zeros((cap, n), bool)
         self._t_feat = torch.from_numpy(self.feat_buf)
-        self._t_task = torch.from_numpy(self.task_buf)
-        self._t_sym = torch.from_numpy(self.sym_buf)
-        self.g = 0
-        self.ep_start = np.zeros(n, np.int64)
-        self.timers = Timers()
-        self._started = False
 
-    def set_task_weights(self, tasks: list[str], weights: list[float]) -> None:
-        self.env.set_task_weights(tasks, weights)
+    def _observe(self, slot: int) -> None:
+        self.world.write_features(self.feat_buf[slot])
 
-    def restart(self, seed: int, key: int = 0) -> None:
-        self.env.reset(seed=env_seeds(seed, key, self.n))
-        self.g = 0
-        self.ep_start[:] = 0
-        self._started = True
-
-    @torch.no_grad()
-    def sample(self, agent: Agent, min_transitions: int) -> ContinuousBatch:
-        if not self._started:
-            raise RuntimeError("call restart(seed) before sample()")
-        env, cap, clock = self.env, self.cap, time.perf_counter
-        done_envs, done_starts, done_ends = [], [], []
-        collected = 0
-        t_env = t_fwd = 0.0
-        while collected < min_transitions:
-            t0 = clock()
-            slot = self.g % cap
-            if self.g - int(self.ep_start.min()) >= cap:
-                raise RuntimeError("sampler ring buffer overflow (an episode outlived the buffer)")
-            self.sym_buf[slot] = env.symbols()
-            self.task_buf[slot] = env.task
-            self.world.write_features(self.feat_buf[slot])
-            t1 = clock()
-            obs = ObsBatch(self._t_task[slot], self._t_sym[slot], features=self._t_feat[slot])
-            control, stop = gauss.sample(agent.forward_policy(obs), self.generator)
-            self.ctrl_buf[slot] = control.numpy()
-            self.stop_buf[slot] = stop.numpy()
-            t2 = clock()
-            res = env.step({"control": self.ctrl_buf[slot], "stop": self.stop_buf[slot]})
-            self.rew_buf[slot] = res.reward
-            self.forced_buf[slot] = res.forced
-            done = res.terminated | res.truncated
-            if done.any():
-                ids = np.flatnonzero(done)
-                starts = self.ep_start[ids]
-                done_envs.append(ids)
-                done_starts.append(starts.copy())
-                done_ends.append(np.full(ids.shape[0], self.g, np.int64))
-                collected += int((self.g + 1 - starts).sum())
-                self.ep_start[ids] = self.g + 1
-                env.restart(done)
-            self.g += 1
-            t3 = clock()
-            t_env += (t1 - t0) + (t3 - t2)
-            t_fwd += t2 - t1
-        t0 = clock()
-        batch = self._build(np.concatenate(done_envs), np.concatenate(done_starts),
-                            np.concatenate(done_ends), collected)
-        self.timers.env += t_env
-        self.timers.forward += t_fwd
-        self.timers.batch += clock() - t0
-        return batch
+    def _act(self, agent: Agent, slot: int) -> dict[str, np.ndarray]:
+        obs = ObsBatch(self._t_task[slot], self._t_sym[slot], features=self._t_feat[slot])
+        control, stop = gauss.sample(agent.forward_policy(obs), self.generator)
+        self.ctrl_buf[slot] = control.numpy()
+        self.stop_buf[slot] = stop.numpy()
+        return {"control": self.ctrl_buf[slot], "stop": self.stop_buf[slot]}
 
     def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> ContinuousBatch:
         slots = np.empty(total, np.int64)

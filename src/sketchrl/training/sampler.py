@@ -93,39 +93,29 @@ class Timers:
         self.env = self.forward = self.batch = 0.0
 
 
-class LockstepSampler:
-    """N environment copies stepped in lockstep under one agent forward per step."""
+class RingSampler:
+    """N copies stepped in lockstep into a ring buffer; subclasses say how to observe and act.
 
-    def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float,
-                 min_transitions: int, sparse: bool = True):
-        if env.world.continuous:
-            raise ValueError(f"the lockstep sampler handles discrete worlds; {env.world.name!r} is continuous")
+    Holds what every lockstep sampler shares: the per-step task/symbol/reward/forced
+    buffers, the episode bookkeeping (where each copy's running episode started)
+    and the rollout loop. A subclass writes the observation of ``slot``
+    (:meth:`_observe`), draws and stores the actions (:meth:`_act`, returning what
+    ``env.step`` takes) and assembles the batch (:meth:`_build`).
+    """
+
+    def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float, min_transitions: int):
         self.env = env
         self.world = env.world
         self.generator = generator
         self.gamma = float(gamma)
         n = self.n = env.num_envs
-        self.sparse = bool(sparse and getattr(self.world, "max_active", 0) > 0)
         self.cap = cap = 2 * env.max_steps + math.ceil(min_transitions / n) + 2
-        if self.sparse:
-            k = self.k = int(self.world.max_active)
-            self.idx_buf = np.zeros((cap, n, k), np.int32)
-            self.val_buf = np.zeros((cap, n, k), np.float32)
-            self.cnt_buf = np.zeros((cap, n), np.int32)
-            self._t_idx = torch.from_numpy(self.idx_buf)
-            self._t_val = torch.from_numpy(self.val_buf)
-            self._t_cnt = torch.from_numpy(self.cnt_buf)
-        else:
-            self.feat_buf = np.zeros((cap, n, self.world.feature_size), np.float32)
-            self._t_feat = torch.from_numpy(self.feat_buf)
         self.task_buf = np.zeros((cap, n), np.int64)
         self.sym_buf = np.zeros((cap, n), np.int64)
-        self.act_buf = np.zeros((cap, n), np.int64)
         self.rew_buf = np.zeros((cap, n), np.float32)
         self.forced_buf = np.zeros((cap, n), bool)
         self._t_task = torch.from_numpy(self.task_buf)
         self._t_sym = torch.from_numpy(self.sym_buf)
-        self._t_act = torch.from_numpy(self.act_buf)
         self.g = 0  # global step counter
         self.ep_start = np.zeros(n, np.int64)
         self.timers = Timers()
@@ -141,14 +131,17 @@ class LockstepSampler:
         self.ep_start[:] = 0
         self._started = True
 
-    # --- sampling --------------------------------------------------------------
-    def _obs(self, slot: int) -> ObsBatch:
-        if self.sparse:
-            return ObsBatch(self._t_task[slot], self._t_sym[slot],
-                            active_indices=self._t_idx[slot], active_values=self._t_val[slot],
-                            active_counts=self._t_cnt[slot])
-        return ObsBatch(self._t_task[slot], self._t_sym[slot], features=self._t_feat[slot])
+    # --- hooks ---------------------------------------------------------------
+    def _observe(self, slot: int) -> None:
+        raise NotImplementedError
 
+    def _act(self, agent: Agent, slot: int):
+        raise NotImplementedError
+
+    def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> Batch:
+        raise NotImplementedError
+
+    # --- sampling --------------------------------------------------------------
     @torch.no_grad()
     def sample(self, agent: Agent, min_transitions: int) -> Batch:
         if not self._started:
@@ -166,15 +159,11 @@ class LockstepSampler:
                 raise RuntimeError("sampler ring buffer overflow (an episode outlived the buffer)")
             self.sym_buf[slot] = env.symbols()
             self.task_buf[slot] = env.task
-            if self.sparse:
-                self.world.write_active(self.idx_buf[slot], self.val_buf[slot], self.cnt_buf[slot])
-            else:
-                self.world.write_features(self.feat_buf[slot])
+            self._observe(slot)
             t1 = clock()
-            logits = agent.forward_policy(self._obs(slot))
-            sample_actions(logits, self.generator, out=self._t_act[slot])
+            actions = self._act(agent, slot)
             t2 = clock()
-            res = env.step(self.act_buf[slot])
+            res = env.step(actions)
             self.rew_buf[slot] = res.reward
             self.forced_buf[slot] = res.forced
             done = res.terminated | res.truncated
@@ -197,6 +186,49 @@ class LockstepSampler:
         self.timers.forward += t_fwd
         self.timers.batch += clock() - t0
         return batch
+
+
+class LockstepSampler(RingSampler):
+    """N discrete-action copies stepped in lockstep under one agent forward per step."""
+
+    def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float,
+                 min_transitions: int, sparse: bool = True):
+        if env.world.continuous:
+            raise ValueError(f"the lockstep sampler handles discrete worlds; {env.world.name!r} is continuous")
+        super().__init__(env, generator, gamma, min_transitions)
+        cap, n = self.cap, self.n
+        self.sparse = bool(sparse and getattr(self.world, "max_active", 0) > 0)
+        if self.sparse:
+            k = self.k = int(self.world.max_active)
+            self.idx_buf = np.zeros((cap, n, k), np.int32)
+            self.val_buf = np.zeros((cap, n, k), np.float32)
+            self.cnt_buf = np.zeros((cap, n), np.int32)
+            self._t_idx = torch.from_numpy(self.idx_buf)
+            self._t_val = torch.from_numpy(self.val_buf)
+            self._t_cnt = torch.from_numpy(self.cnt_buf)
+        else:
+            self.feat_buf = np.zeros((cap, n, self.world.feature_size), np.float32)
+            self._t_feat = torch.from_numpy(self.feat_buf)
+        self.act_buf = np.zeros((cap, n), np.int64)
+        self._t_act = torch.from_numpy(self.act_buf)
+
+    def _obs(self, slot: int) -> ObsBatch:
+        if self.sparse:
+            return ObsBatch(self._t_task[slot], self._t_sym[slot],
+                            active_indices=self._t_idx[slot], active_values=self._t_val[slot],
+                            active_counts=self._t_cnt[slot])
+        return ObsBatch(self._t_task[slot], self._t_sym[slot], features=self._t_feat[slot])
+
+    def _observe(self, slot: int) -> None:
+        if self.sparse:
+            self.world.write_active(self.idx_buf[slot], self.val_buf[slot], self.cnt_buf[slot])
+        else:
+            self.world.write_features(self.feat_buf[slot])
+
+    def _act(self, agent: Agent, slot: int) -> np.ndarray:
+        logits = agent.forward_policy(self._obs(slot))
+        sample_actions(logits, self.generator, out=self._t_act[slot])
+        return self.act_buf[slot]
 
     def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> Batch:
         slots = np.empty(total, np.int64)

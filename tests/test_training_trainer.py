@@ -155,3 +155,17 @@ def test_bad_config_values_and_existing_run_folder(toy, tmp_path):
     with pytest.raises(FileExistsError, match="not empty"):
         Trainer(toy(), tmp_path / "z")
     assert (tmp_path / "z" / "keep.txt").read_text() == "mine"
+
+
+def test_checkpoint_from_an_older_optimiser_gives_a_clear_error_and_is_left_alone(toy, tmp_path):
+    t = Trainer(toy(episodes=200), tmp_path / "run")
+    t.train()
+    ck = tmp_path / "run" / runs.CHECKPOINT
+    state = load_checkpoint(ck)
+    for param_state in state["optimizer"]["state"].values():
+        del param_state["last_step"]  # what checkpoints from before the row-lazy RMSProp held
+    torch.save(state, ck)
+    data = ck.read_bytes()
+    with pytest.raises(CheckpointError, match="does not match this sketchrl version.*last_step"):
+        resume(tmp_path / "run", {"episodes": 400})
+    assert ck.read_bytes() == data

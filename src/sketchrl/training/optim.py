@@ -42,6 +42,14 @@ class LazyRMSprop(torch.optim.Optimizer):
             raise ValueError(f"lr must be > 0, got {lr}")
         super().__init__(params, {"lr": lr, "alpha": alpha, "eps": eps})
 
+    def load_state_dict(self, state_dict) -> None:  # type: ignore[override]
+        for key, state in state_dict["state"].items():
+            missing = {"step", "square_avg", "last_step"} - set(state)
+            if missing:
+                raise ValueError(f"optimiser state of parameter {key} lacks {sorted(missing)} "
+                                 "(written by an older sketchrl)")
+        super().load_state_dict(state_dict)
+
     @torch.no_grad()
     def step(self, closure=None):  # type: ignore[override]
         if closure is not None:

@@ -26,7 +26,7 @@ from sketchrl.agents.base import Agent, SpecInfo, agent_class
 from sketchrl.env import make_sketch_env, world_class
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.training import runs
-from sketchrl.training.checkpoint import load_checkpoint, save_checkpoint
+from sketchrl.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.curriculum import Curriculum
 from sketchrl.training.learner import ActorCriticLearner
@@ -104,7 +104,15 @@ class Trainer:
         self.transitions = 0
         self.wall_seconds = 0.0
         if resume:
-            self._restore(load_checkpoint(self.run_dir / runs.CHECKPOINT))
+            path = self.run_dir / runs.CHECKPOINT
+            try:
+                self._restore(load_checkpoint(path))
+            except (KeyError, RuntimeError, ValueError) as e:
+                if isinstance(e, CheckpointError):
+                    raise
+                raise CheckpointError(
+                    f"{path}: does not match this sketchrl version and config "
+                    f"({type(e).__name__}: {e}); start a new run") from None
         else:
             self._create_run_dir()
         self.logger = MetricsLogger(self.run_dir, tensorboard=config.tensorboard, keep_rows=self.round)

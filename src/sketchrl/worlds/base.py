@@ -84,6 +84,17 @@ class World(ABC):
         """
         raise NotImplementedError(f"{type(self).__name__} has no sparse features")
 
+    def checked_rows(self, rows: np.ndarray | None) -> np.ndarray:
+        """``rows`` as int64 copy indices, checked (every copy, in order, when None)."""
+        if rows is None:
+            return np.arange(self.num_envs, dtype=np.int64)
+        rows = np.asarray(rows)
+        if rows.ndim != 1 or rows.dtype.kind not in "iu":
+            raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
+        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+            raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
+        return rows.astype(np.int64, copy=False)
+
     # --- spaces ---------------------------------------------------------
     def control_space(self) -> gym.Space:
         """The single-copy space of world actions (discrete: without STOP)."""

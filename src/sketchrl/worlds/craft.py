@@ -131,11 +131,7 @@ class CraftWorld(World):
         if rows is None:
             rows = self._all_rows
         else:
-            rows = np.asarray(rows)
-            if rows.ndim != 1 or rows.dtype.kind not in "iu":
-                raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
-            if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
-                raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
+            rows = self.checked_rows(rows)
             if rows.size >= K.PARALLEL_MIN and np.unique(rows).size != rows.size:
                 raise ValueError("rows must be distinct (copies are written in parallel)")
         if out_rows != rows.shape[0]:

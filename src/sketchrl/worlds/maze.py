@@ -479,15 +479,7 @@ class MazeWorld(World):
         return self._goal
 
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
-        if rows is None:
-            rows = self._all_rows
-        else:
-            rows = np.asarray(rows)
-            if rows.ndim != 1 or rows.dtype.kind not in "iu":
-                raise ValueError(f"rows must be a 1-d integer array, got {rows.dtype} shape {rows.shape}")
-            if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
-                raise ValueError(f"rows out of range [0, {self.num_envs}): {rows.min()}..{rows.max()}")
-            rows = rows.astype(np.int64, copy=False)
+        rows = self._all_rows if rows is None else self.checked_rows(rows)
         if out.ndim != 2 or out.shape != (rows.shape[0], self.feature_size):
             raise ValueError(f"out must have shape ({rows.shape[0]}, {self.feature_size}), got {out.shape}")
         _features(out, rows, self.config.room_size, self.config.sensor_radius, self.pos, self.n_doors,

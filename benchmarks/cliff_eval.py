@@ -24,6 +24,7 @@ from sketchrl.agents import continuous as gauss  # noqa: E402
 from sketchrl.agents.base import ObsBatch  # noqa: E402
 from sketchrl.env import make_sketch_env  # noqa: E402
 from sketchrl.sketch import SketchVecEnv  # noqa: E402
+from sketchrl.training.evaluate import restart_within_budget  # noqa: E402
 from sketchrl.training.sampler import env_seeds  # noqa: E402
 
 
@@ -55,15 +56,7 @@ def run_episodes(env: SketchVecEnv, policy, episodes: int, seed: int) -> dict[st
             stats["progress"] += float(w.s[i] / w.cum[i, w.nseg[i]])
             stats["length"] += int(env.t[i])
         ep_reward[done] = 0.0
-        more = np.flatnonzero(done)[: max(episodes - started, 0)]
-        finished = done.copy()
-        finished[more] = False
-        active &= ~finished
-        if len(more):
-            mask = np.zeros(n, bool)
-            mask[more] = True
-            env.restart(mask)
-            started += len(more)
+        started += restart_within_budget(env, done, active, episodes - started)
     k = max(stats["episodes"], 1)
     return {"completed": stats["completed"] / k, "fell": stats["fell"] / k, "reward": stats["reward"] / k,
             "progress": stats["progress"] / k, "length": stats["length"] / k, "episodes": stats["episodes"]}

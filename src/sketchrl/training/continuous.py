@@ -33,7 +33,6 @@ from sketchrl.agents import continuous as gauss
 from sketchrl.agents.base import Agent, ObsBatch
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.training.config import UPDATES, TrainConfig
-from sketchrl.training.returns import gather_episodes
 from sketchrl.training.sampler import Batch, RingSampler
 
 
@@ -71,11 +70,7 @@ class ContinuousSampler(RingSampler):
         return {"control": self.ctrl_buf[slot], "stop": self.stop_buf[slot]}
 
     def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> ContinuousBatch:
-        slots = np.empty(total, np.int64)
-        cols = np.empty(total, np.int64)
-        returns = np.empty(total, np.float32)
-        ep_reward = np.empty(envs.shape[0], np.float64)
-        gather_episodes(envs, starts, ends, self.cap, self.rew_buf, self.gamma, slots, cols, returns, ep_reward)
+        slots, cols, returns, ep_reward = self._gather(envs, starts, ends, total)
         obs = ObsBatch(torch.from_numpy(self.task_buf[slots, cols]), torch.from_numpy(self.sym_buf[slots, cols]),
                        features=torch.from_numpy(self.feat_buf[slots, cols]))
         return ContinuousBatch(

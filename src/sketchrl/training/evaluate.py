@@ -77,6 +77,22 @@ class ObsWriter:
         return ObsBatch(self.task, self.symbol, features=torch.from_numpy(self.feat))
 
 
+def restart_within_budget(env: SketchVecEnv, done: np.ndarray, active: np.ndarray, budget: int) -> int:
+    """Start new episodes in up to ``budget`` of the ``done`` copies; retire the rest from ``active``.
+
+    Returns how many episodes were started.
+    """
+    more = np.flatnonzero(done)[: max(budget, 0)]
+    retired = done.copy()
+    retired[more] = False
+    active &= ~retired
+    if len(more):
+        mask = np.zeros(env.num_envs, bool)
+        mask[more] = True
+        env.restart(mask)
+    return len(more)
+
+
 def choose(agent: Agent, obs: ObsBatch, generator: torch.Generator, greedy: bool) -> np.ndarray | dict[str, np.ndarray]:
     if getattr(agent, "continuous", False):  # Gaussian torques + STOP: the env's action dict
         from sketchrl.agents.continuous import act
@@ -124,15 +140,7 @@ def evaluate(loaded: LoadedRun, tasks: Sequence[str] | None = None, episodes: in
                 finished += int(done.sum())
                 reward_sum += float(ep_reward[done].sum())
                 ep_reward[done] = 0.0
-                more = np.flatnonzero(done)[: max(episodes - started, 0)]
-                stop = done.copy()
-                stop[more] = False
-                active &= ~stop
-                if len(more):
-                    mask = np.zeros(n, bool)
-                    mask[more] = True
-                    env.restart(mask)
-                    started += len(more)
+                started += restart_within_budget(env, done, active, episodes - started)
         result["tasks"][name] = {"success": successes / finished, "reward": reward_sum / finished,
                                  "episodes": finished}
         if progress is not None:

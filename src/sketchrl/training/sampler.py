@@ -141,6 +141,15 @@ class RingSampler:
     def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> Batch:
         raise NotImplementedError
 
+    def _gather(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int):
+        """Ring-buffer ``(slots, cols)`` of the episodes' transitions, their returns and episode rewards."""
+        slots = np.empty(total, np.int64)
+        cols = np.empty(total, np.int64)
+        returns = np.empty(total, np.float32)
+        ep_reward = np.empty(envs.shape[0], np.float64)
+        gather_episodes(envs, starts, ends, self.cap, self.rew_buf, self.gamma, slots, cols, returns, ep_reward)
+        return slots, cols, returns, ep_reward
+
     # --- sampling --------------------------------------------------------------
     @torch.no_grad()
     def sample(self, agent: Agent, min_transitions: int) -> Batch:
@@ -231,11 +240,7 @@ class LockstepSampler(RingSampler):
         return self.act_buf[slot]
 
     def _build(self, envs: np.ndarray, starts: np.ndarray, ends: np.ndarray, total: int) -> Batch:
-        slots = np.empty(total, np.int64)
-        cols = np.empty(total, np.int64)
-        returns = np.empty(total, np.float32)
-        ep_reward = np.empty(envs.shape[0], np.float64)
-        gather_episodes(envs, starts, ends, self.cap, self.rew_buf, self.gamma, slots, cols, returns, ep_reward)
+        slots, cols, returns, ep_reward = self._gather(envs, starts, ends, total)
         task = torch.from_numpy(self.task_buf[slots, cols])
         symbol = torch.from_numpy(self.sym_buf[slots, cols])
         if self.sparse:

@@ -47,8 +47,8 @@ class SketchConditionedMLP(SymbolMLPs):
     """One MLP over ``features ++ sketch_code[task]``; parameters as ``SymbolMLPs(1, F + C, ...)``."""
 
     def __init__(self, feature_size: int, sketch_code: torch.Tensor, hidden: int, num_actions: int,
-                 stop_bias: float, generator: torch.Generator):
-        super().__init__(1, feature_size + sketch_code.shape[1], hidden, num_actions, stop_bias, generator)
+                 stop_bias: float, generator: torch.Generator, init: str = "torch"):
+        super().__init__(1, feature_size + sketch_code.shape[1], hidden, num_actions, stop_bias, generator, init)
         self.features_only = feature_size
         self.register_buffer("sketch_code", sketch_code, persistent=False)
 
@@ -93,7 +93,7 @@ class JointAgent(Agent):
                              persistent=False)
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policy = SketchConditionedMLP(info.feature_size, torch.from_numpy(code), config.hidden,
-                                           info.num_actions, config.stop_bias, gen)
+                                           info.num_actions, config.stop_bias, gen, config.init)
         self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
 
     def policy_input(self, obs: ObsBatch) -> ObsBatch:

@@ -29,21 +29,38 @@ from sketchrl.agents.sparse import sparse_linear
 from sketchrl.training.config import TrainConfig
 
 
+#: the authors' TensorFlow ``uniform_unit_scaling_initializer(factor=1.43)``
+UNIT_SCALING_FACTOR = 1.43
+
+
+def init_bounds(init: str, fan_in_1: int, fan_in_2: int) -> tuple[float, float, float]:
+    """``(bound of layer 1, bound of layer 2, bias scale)`` of a uniform initialisation.
+
+    ``torch``: nn.Linear's U(+-1/sqrt(fan_in)) for weights and biases.
+    ``unit-scaling``: the authors' U(+-1.43 sqrt(3/fan_in)) weights and zero
+    biases, about 2.5x larger weights, so the initial policy is less uniform.
+    """
+    if init == "torch":
+        return 1.0 / math.sqrt(fan_in_1), 1.0 / math.sqrt(fan_in_2), 1.0
+    if init == "unit-scaling":
+        return (UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in_1),
+                UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in_2), 0.0)
+    raise ValueError(f"unknown init {init!r}; choose torch or unit-scaling")
+
+
 class SymbolMLPs(nn.Module):
     """S independent MLPs (F -> H ReLU -> A), evaluated together for rows of mixed symbols."""
 
     def __init__(self, num_symbols: int, feature_size: int, hidden: int, num_actions: int,
-                 stop_bias: float, generator: torch.Generator):
+                 stop_bias: float, generator: torch.Generator, init: str = "torch"):
         super().__init__()
         s, f, h, a = num_symbols, feature_size, hidden, num_actions
         self.num_symbols, self.feature_size, self.hidden, self.num_actions = s, f, h, a
-        # PyTorch's nn.Linear initialisation, drawn from the caller's generator
-        b1 = 1.0 / math.sqrt(f)
-        b2 = 1.0 / math.sqrt(h)
+        b1, b2, bias_scale = init_bounds(init, f, h)
         self.w1 = nn.Parameter((torch.rand(s * f, h, generator=generator) * 2 - 1) * b1)
-        self.b1 = nn.Parameter((torch.rand(s, h, generator=generator) * 2 - 1) * b1)
+        self.b1 = nn.Parameter((torch.rand(s, h, generator=generator) * 2 - 1) * b1 * bias_scale)
         self.w2 = nn.Parameter((torch.rand(h, s * a, generator=generator) * 2 - 1) * b2)
-        bias2 = (torch.rand(s, a, generator=generator) * 2 - 1) * b2
+        bias2 = (torch.rand(s, a, generator=generator) * 2 - 1) * b2 * bias_scale
         bias2[:, a - 1] = stop_bias
         self.b2 = nn.Parameter(bias2)
 
@@ -82,7 +99,7 @@ class ModularAgent(Agent):
         super().__init__(info, config)
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policies = SymbolMLPs(info.num_symbols, info.feature_size, config.hidden,
-                                   info.num_actions, config.stop_bias, gen)
+                                   info.num_actions, config.stop_bias, gen, config.init)
         self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:

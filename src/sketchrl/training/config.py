@@ -19,6 +19,8 @@ from typing import Any
 CRITICS = ("state+task", "state", "task", "none")
 CURRICULA = ("length+weight", "length", "weight", "none")
 UPDATES = ("ac", "ppo")
+LOSS_SCALES = ("sum", "mean")
+INITS = ("torch", "unit-scaling")
 
 
 def _f(default: Any, help: str, **kw: Any) -> Any:
@@ -40,15 +42,18 @@ class TrainConfig:
     # --- model
     hidden: int = _f(128, "hidden ReLU units of each subpolicy MLP")
     stop_bias: float = _f(-3.0, "initial bias of the STOP logit")
+    init: str = _f("torch", "initial weights of the subpolicy MLPs: torch (nn.Linear's) or unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases)", choices=INITS)
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar)", choices=CRITICS)
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
     lr: float = _f(0.001, "RMSProp step size")
     rmsprop_alpha: float = _f(0.9, "RMSProp decay of the squared-gradient average")
     rmsprop_eps: float = _f(1e-8, "RMSProp epsilon")
+    rmsprop_initial: float = _f(0.0, "RMSProp's starting squared-gradient average (the authors' TensorFlow RMSProp starts at 1.0, a warm-up)")
     entropy_coef: float = _f(0.001, "weight of the entropy bonus in the actor loss")
     critic_coef: float = _f(1.0, "weight of the critic's squared error")
     grad_clip: float = _f(1.0, "global gradient-norm clip (0 = none)")
+    loss_scale: str = _f("sum", "sum: losses summed over the batch (the clip acts on that gradient); mean: divided by the batch's transitions, as the authors' code divides its gradient by D before the clip", choices=LOSS_SCALES)
     batch_transitions: int = _f(2000, "D: transitions (of completed episodes) per update")
     update: str = _f("ac", "update rule: ac (the paper's actor-critic) or ppo (clipped surrogate + GAE; continuous worlds only)", choices=UPDATES)
     gae_lambda: float = _f(0.95, "ppo: lambda of the GAE advantages")
@@ -93,6 +98,9 @@ class TrainConfig:
         need(self.entropy_coef >= 0, "entropy_coef", "must be >= 0")
         need(self.critic_coef >= 0, "critic_coef", "must be >= 0")
         need(self.grad_clip >= 0, "grad_clip", "must be >= 0")
+        need(self.rmsprop_initial >= 0, "rmsprop_initial", "must be >= 0")
+        need(self.init in INITS, "init", f"must be one of {', '.join(INITS)}")
+        need(self.loss_scale in LOSS_SCALES, "loss_scale", f"must be one of {', '.join(LOSS_SCALES)}")
         need(self.weight_floor >= 0, "weight_floor", "must be >= 0")
         need(self.l_max_start >= 1, "l_max_start", "must be >= 1")
         need(self.critic in CRITICS, "critic", f"must be one of {', '.join(CRITICS)}")

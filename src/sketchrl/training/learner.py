@@ -7,6 +7,8 @@ For a batch of transitions with Monte-Carlo returns R:
   transitions whose STOP was not forced (forced stops get no gradient, but
   their episode's return already flowed into the earlier steps' R);
 * critic loss ``critic_coef * sum (R - V(s))^2`` over all transitions;
+* with ``loss_scale="mean"`` the sum is divided by the batch's transitions
+  (the authors' code divides its summed gradient by D before clipping);
 * RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm);
   sparse first-layer gradients are applied row-lazily (:mod:`sketchrl.training.optim`).
 """
@@ -45,7 +47,7 @@ class ActorCriticLearner:
         self.config = config
         self.params = [p for p in agent.parameters() if p.requires_grad]
         self.optimizer = LazyRMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
-                                     eps=config.rmsprop_eps)
+                                     eps=config.rmsprop_eps, initial=config.rmsprop_initial)
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
 
     def update(self, batch: Batch) -> dict[str, float]:
@@ -57,6 +59,8 @@ class ActorCriticLearner:
         actor, critic, entropy = actor_critic_losses(logits, values, batch.action, batch.returns,
                                                      batch.actor_mask)
         loss = actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
+        if cfg.loss_scale == "mean":
+            loss = loss / max(batch.num_transitions, 1)
         t1 = clock()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

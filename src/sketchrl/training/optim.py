@@ -37,10 +37,14 @@ def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> float:
 
 
 class LazyRMSprop(torch.optim.Optimizer):
-    def __init__(self, params, lr: float = 1e-3, alpha: float = 0.99, eps: float = 1e-8):
+    """``initial``: the starting squared-gradient average (torch: 0; TensorFlow 0.x: 1.0)."""
+
+    def __init__(self, params, lr: float = 1e-3, alpha: float = 0.99, eps: float = 1e-8, initial: float = 0.0):
         if lr <= 0:
             raise ValueError(f"lr must be > 0, got {lr}")
-        super().__init__(params, {"lr": lr, "alpha": alpha, "eps": eps})
+        if initial < 0:
+            raise ValueError(f"initial must be >= 0, got {initial}")
+        super().__init__(params, {"lr": lr, "alpha": alpha, "eps": eps, "initial": initial})
 
     def load_state_dict(self, state_dict) -> None:  # type: ignore[override]
         for key, state in state_dict["state"].items():
@@ -63,7 +67,7 @@ class LazyRMSprop(torch.optim.Optimizer):
                 state = self.state[p]
                 if not state:
                     state["step"] = torch.tensor(0.0)
-                    state["square_avg"] = torch.zeros_like(p)
+                    state["square_avg"] = torch.full_like(p, group["initial"])
                     state["last_step"] = torch.zeros(p.shape[0] if p.dim() else 1, dtype=torch.int64)
                 state["step"] += 1
                 t = int(state["step"])

@@ -90,9 +90,10 @@ def test_resume_equals_uninterrupted(toy, tmp_path):
 
 
 def test_a_short_run_learns_well_above_chance(toy, tmp_path):
-    # a random walk reaches the goal end in ~1/3 of the one-step episodes; learnt: ~all of them
+    # a random walk reaches the goal end in ~1/3 of the one-step episodes; learnt: ~all of them.
+    # rmsprop_initial=0: the paper's warm-up (average starting at 1) spans more updates than this run has
     t = Trainer(toy(episodes=5000, num_envs=64, batch_transitions=500, updates_per_round=10, hidden=32,
-                    lr=0.003), tmp_path / "r")
+                    lr=0.003, rmsprop_initial=0.0), tmp_path / "r")
     t.train()
     rows = runs.read_metrics(tmp_path / "r")
     first, last = rows[0]["task_reward"], rows[-1]
@@ -169,3 +170,19 @@ def test_checkpoint_from_an_older_optimiser_gives_a_clear_error_and_is_left_alon
     with pytest.raises(CheckpointError, match="does not match this sketchrl version.*last_step"):
         resume(tmp_path / "run", {"episodes": 400})
     assert ck.read_bytes() == data
+
+
+def test_mean_loss_scale_divides_the_gradient_by_the_batch_transitions(toy):
+    from sketchrl.training.learner import ActorCriticLearner
+
+    norms = {}
+    for scale in ("sum", "mean"):
+        cfg = toy(loss_scale=scale, grad_clip=0.0)
+        env = build_env(cfg, 8)
+        agent = build_agent_for(cfg, env)
+        s = LockstepSampler(env, torch.Generator().manual_seed(0), 0.9, 50, sparse=True)
+        s.restart(0)
+        batch = s.sample(agent, 50)
+        norms[scale] = ActorCriticLearner(agent, cfg).update(batch)["grad_norm"]
+        n = batch.num_transitions
+    assert norms["mean"] == pytest.approx(norms["sum"] / n, rel=1e-5)

@@ -28,7 +28,6 @@ from sketchrl.agents.critic import Critic
 from sketchrl.agents.sparse import sparse_linear
 from sketchrl.training.config import TrainConfig
 
-
 #: the authors' TensorFlow ``uniform_unit_scaling_initializer(factor=1.43)``
 UNIT_SCALING_FACTOR = 1.43
 

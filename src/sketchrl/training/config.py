@@ -23,6 +23,10 @@ LOSS_SCALES = ("sum", "mean")
 INITS = ("torch", "unit-scaling")
 
 
+#: settings a config.json written before they existed ran with (its run resumes unchanged)
+LEGACY: dict[str, Any] = {"init": "torch", "loss_scale": "sum", "rmsprop_initial": 0.0, "rmsprop_eps": 1e-8}
+
+
 def _f(default: Any, help: str, **kw: Any) -> Any:
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata={"help": help, **kw})
@@ -42,18 +46,18 @@ class TrainConfig:
     # --- model
     hidden: int = _f(128, "hidden ReLU units of each subpolicy MLP")
     stop_bias: float = _f(-3.0, "initial bias of the STOP logit")
-    init: str = _f("torch", "initial weights of the subpolicy MLPs: torch (nn.Linear's) or unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases)", choices=INITS)
+    init: str = _f("unit-scaling", "initial weights of the subpolicy MLPs: unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases) or torch (nn.Linear's)", choices=INITS)
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar)", choices=CRITICS)
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
     lr: float = _f(0.001, "RMSProp step size")
     rmsprop_alpha: float = _f(0.9, "RMSProp decay of the squared-gradient average")
-    rmsprop_eps: float = _f(1e-8, "RMSProp epsilon")
-    rmsprop_initial: float = _f(0.0, "RMSProp's starting squared-gradient average (the authors' TensorFlow RMSProp starts at 1.0, a warm-up)")
+    rmsprop_eps: float = _f(1e-5, "RMSProp epsilon, added to sqrt(average) (1e-5: TensorFlow's 1e-10 under the sqrt, as the authors ran it)")
+    rmsprop_initial: float = _f(1.0, "RMSProp's starting squared-gradient average: 1.0 as the authors' TensorFlow RMSProp (a warm-up: early steps follow the raw gradient, so the first rare successes outweigh the entropy bonus), 0 as torch's")
     entropy_coef: float = _f(0.001, "weight of the entropy bonus in the actor loss")
     critic_coef: float = _f(1.0, "weight of the critic's squared error")
     grad_clip: float = _f(1.0, "global gradient-norm clip (0 = none)")
-    loss_scale: str = _f("sum", "sum: losses summed over the batch (the clip acts on that gradient); mean: divided by the batch's transitions, as the authors' code divides its gradient by D before the clip", choices=LOSS_SCALES)
+    loss_scale: str = _f("mean", "mean: losses divided by the batch's transitions, as the authors' code divides its summed gradient by D before the clip; sum: summed over the batch", choices=LOSS_SCALES)
     batch_transitions: int = _f(2000, "D: transitions (of completed episodes) per update")
     update: str = _f("ac", "update rule: ac (the paper's actor-critic) or ppo (clipped surrogate + GAE; continuous worlds only)", choices=UPDATES)
     gae_lambda: float = _f(0.95, "ppo: lambda of the GAE advantages")
@@ -126,6 +130,7 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: Path | str) -> TrainConfig:
+        """A saved ``config.json``; keys it lacks take the values that older versions used (:data:`LEGACY`)."""
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -135,7 +140,7 @@ class TrainConfig:
             raise ValueError(f"{path}: not valid JSON ({e})") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a JSON object, got {type(data).__name__}")
-        return cls.from_dict(data, str(path)).validate()
+        return cls.from_dict({**LEGACY, **data}, str(path)).validate()
 
 
 def _bool(text: str) -> bool:

@@ -33,6 +33,7 @@ from sketchrl.agents import continuous as gauss
 from sketchrl.agents.base import Agent, ObsBatch
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.training.config import UPDATES, TrainConfig
+from sketchrl.training.optim import LazyRMSprop
 from sketchrl.training.sampler import Batch, RingSampler
 
 
@@ -114,8 +115,8 @@ class ContinuousLearner:
         if self.mode == "ppo":
             self.optimizer: torch.optim.Optimizer = torch.optim.Adam(self.params, lr=config.lr)
         else:
-            self.optimizer = torch.optim.RMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
-                                                 eps=config.rmsprop_eps)
+            self.optimizer = LazyRMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
+                                         eps=config.rmsprop_eps, initial=config.rmsprop_initial)
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
 
     def _step(self, loss: torch.Tensor) -> float:
@@ -145,9 +146,11 @@ class ContinuousLearner:
         ent = (gauss.entropy(params) * mask).sum()
         critic = ((batch.returns - values) ** 2).sum()
         loss = actor - cfg.entropy_coef * ent + cfg.critic_coef * critic
+        n = max(batch.num_transitions, 1)
+        if cfg.loss_scale == "mean":
+            loss = loss / n
         self.timers["learn_forward"] += time.perf_counter() - t0
         norm = self._step(loss)
-        n = max(batch.num_transitions, 1)
         return {"actor": actor.item() / n, "critic": critic.item() / n, "entropy": ent.item() / n,
                 "grad_norm": norm}
 

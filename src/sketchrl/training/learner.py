@@ -11,6 +11,9 @@ For a batch of transitions with Monte-Carlo returns R:
   (the authors' code divides its summed gradient by D before clipping);
 * RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm);
   sparse first-layer gradients are applied row-lazily (:mod:`sketchrl.training.optim`).
+
+Each update runs on ``config.threads`` torch threads (re-set if something changed
+them); ``benchmarks/learner_speed.py`` times it.
 """
 
 from __future__ import annotations
@@ -53,6 +56,11 @@ class ActorCriticLearner:
     def update(self, batch: Batch) -> dict[str, float]:
         """One update; returns per-transition mean losses and the pre-clip gradient norm."""
         cfg, clock = self.config, time.perf_counter
+        if torch.get_num_threads() != cfg.threads:
+            # numba's OpenMP start-up (the craft world's first parallel kernel, during the first
+            # sampling) resets torch's threads to the core count; 2 threads spin-waiting on a busy
+            # 2-core machine made updates ~15x slower (benchmarks/learner_speed.py)
+            torch.set_num_threads(cfg.threads)
         t0 = clock()
         logits = self.agent.forward_policy(batch.obs)
         values = self.agent.value(batch.obs)

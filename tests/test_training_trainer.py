@@ -186,3 +186,14 @@ def test_mean_loss_scale_divides_the_gradient_by_the_batch_transitions(toy):
         norms[scale] = ActorCriticLearner(agent, cfg).update(batch)["grad_norm"]
         n = batch.num_transitions
     assert norms["mean"] == pytest.approx(norms["sum"] / n, rel=1e-5)
+
+
+def test_training_runs_torch_and_numba_on_the_configured_threads(tmp_path):
+    import numba
+
+    cfg = TrainConfig(world="craft", episodes=300, num_envs=32, batch_transitions=200, updates_per_round=2,
+                      hidden=8, progress=False, tensorboard=False, threads=1)
+    torch.set_num_threads(2)
+    Trainer(cfg, tmp_path / "r").train()  # the craft world's parallel kernels start numba's threads
+    assert torch.get_num_threads() == 1
+    assert numba.get_num_threads() == 1

@@ -77,7 +77,7 @@ class TrainConfig:
     max_subtask_steps: int | None = _f(None, "steps in one subtask before STOP is forced (default: the world file's, else 15; the independent agent: 100)")
     sparse: bool = _f(True, "feed sparse (active-index) features when the world and agent support them")
     # --- runtime
-    threads: int = _f(1, "torch intra-op threads (1 is fastest here: the batches are small and the machine is shared; 2+ threads spin-wait when cores are busy)")
+    threads: int = _f(1, "threads of torch's ops and of numba's parallel env kernels (1 is fastest here: the batches are small and the machine is shared; 2+ threads wait on each other when cores are busy)")
     tensorboard: bool = _f(True, "write TensorBoard events under tb/")
     progress: bool = _f(True, "show a progress bar")
 

@@ -16,6 +16,7 @@ import torch
 
 from sketchrl.agents.base import Agent, ObsBatch
 from sketchrl.sketch import SketchVecEnv
+from sketchrl.threads import pin_threads
 from sketchrl.training import runs
 from sketchrl.training.checkpoint import load_checkpoint
 from sketchrl.training.config import TrainConfig
@@ -39,7 +40,7 @@ def load_run(run_dir: Path | str) -> LoadedRun:
     run_dir = runs.check_run_dir(run_dir)
     config = TrainConfig.load(run_dir / runs.CONFIG)
     state = load_checkpoint(run_dir / runs.CHECKPOINT)
-    torch.set_num_threads(config.threads)
+    pin_threads(config.threads)
     agent = build_agent_for(config, build_env(config, 1))
     try:
         agent.load_state_dict(state["agent"])

@@ -25,6 +25,7 @@ import torch
 from sketchrl.agents.base import Agent, SpecInfo, agent_class
 from sketchrl.env import make_sketch_env, world_class
 from sketchrl.sketch import SketchVecEnv
+from sketchrl.threads import pin_threads
 from sketchrl.training import runs
 from sketchrl.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from sketchrl.training.config import TrainConfig
@@ -71,7 +72,7 @@ class Trainer:
     def __init__(self, config: TrainConfig, run_dir: Path | str, resume: bool = False):
         self.config = config.validate()
         self.run_dir = Path(run_dir)
-        torch.set_num_threads(config.threads)
+        pin_threads(config.threads)
         cls = agent_class_for(config)
         self.env = build_env(config, config.num_envs, cls)
         spec = self.env.spec

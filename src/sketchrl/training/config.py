@@ -46,7 +46,7 @@ class TrainConfig:
     # --- model
     hidden: int = _f(128, "hidden ReLU units of each subpolicy MLP")
     stop_bias: float = _f(-3.0, "initial bias of the STOP logit")
-    init: str = _f("unit-scaling", "initial weights of the subpolicy MLPs: unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases) or torch (nn.Linear's)", choices=INITS)
+    init: str = _f("unit-scaling", "initial weights of the discrete agents' MLPs: unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases) or torch (nn.Linear's)", choices=INITS)
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar)", choices=CRITICS)
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")

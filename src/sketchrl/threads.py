@@ -3,7 +3,9 @@
 numba's OpenMP start-up (the first parallel kernel, e.g. the craft world's step)
 resets the process-wide OpenMP thread count, which torch reads, to the number of
 cores. So the count is applied to numba first (which starts its threads) and to
-torch after; the learner re-applies it if anything changed it since.
+torch after; the learner re-applies it if anything changed it since. Two
+threads waiting on each other on a busy 2-core machine made updates ~15x
+slower (``benchmarks/learner_speed.py``).
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ import time
 import torch
 
 from sketchrl.agents.base import Agent
+from sketchrl.threads import pin_threads
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.optim import LazyRMSprop, clip_grad_norm
 from sketchrl.training.sampler import Batch
@@ -56,11 +57,8 @@ class ActorCriticLearner:
     def update(self, batch: Batch) -> dict[str, float]:
         """One update; returns per-transition mean losses and the pre-clip gradient norm."""
         cfg, clock = self.config, time.perf_counter
-        if torch.get_num_threads() != cfg.threads:
-            # numba's OpenMP start-up (the craft world's first parallel kernel, during the first
-            # sampling) resets torch's threads to the core count; 2 threads spin-waiting on a busy
-            # 2-core machine made updates ~15x slower (benchmarks/learner_speed.py)
-            torch.set_num_threads(cfg.threads)
+        if torch.get_num_threads() != cfg.threads:  # something reset them (see sketchrl.threads)
+            pin_threads(cfg.threads)
         t0 = clock()
         logits = self.agent.forward_policy(batch.obs)
         values = self.agent.value(batch.obs)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
+import dataclasses
 import sys
 import time
 
@@ -38,9 +39,10 @@ import torch
 
 import sketchrl.agents.critic as critic_module
 import sketchrl.agents.modular as modular_module
+import sketchrl.training.learner as learner_module
 from sketchrl.agents import sparse
 from sketchrl.training.config import TrainConfig
-from sketchrl.training.learner import ActorCriticLearner, actor_critic_losses
+from sketchrl.training.learner import ActorCriticLearner
 from sketchrl.training.sampler import LockstepSampler
 from sketchrl.training.trainer import agent_class_for, build_agent_for, build_env
 
@@ -172,52 +174,33 @@ def old_sparse_linear(weight, indices, values, counts, offset, sparse_grad=False
 
 @contextlib.contextmanager
 def old_kernels():
-    """The agent modules call the old ``sparse_linear`` inside this block."""
-    saved = [(m, m.sparse_linear) for m in (modular_module, critic_module) if hasattr(m, "sparse_linear")]
-    for m, _ in saved:
-        m.sparse_linear = old_sparse_linear
+    """Inside this block the agent modules call the old ``sparse_linear`` and the learner the old clip."""
+    saved = [(m, name, getattr(m, name)) for m, name, _ in OLD_CODE if hasattr(m, name)]
+    for m, name, old in OLD_CODE:
+        setattr(m, name, old)
     try:
         yield
     finally:
-        for m, f in saved:
-            m.sparse_linear = f
+        for m, name, f in saved:
+            setattr(m, name, f)
+
+
+OLD_CODE = ((modular_module, "sparse_linear", old_sparse_linear),
+            (critic_module, "sparse_linear", old_sparse_linear),
+            (learner_module, "clip_grad_norm", old_clip_grad_norm))
 
 
 class OldLearner(ActorCriticLearner):
-    """The update before the fused kernels; ``threads``: set before each update (None: leave as found)."""
+    """The learner's update with the old optimiser, clip and kernels (on ``config.threads``, as it re-pins)."""
 
-    def __init__(self, agent, config, threads: int | None):
+    def __init__(self, agent, config):
         super().__init__(agent, config)
         self.optimizer = OldLazyRMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
                                         eps=config.rmsprop_eps, initial=config.rmsprop_initial)
-        self.threads = threads
 
     def update(self, batch):
-        if self.threads is not None:
-            torch.set_num_threads(self.threads)
         with old_kernels():
-            cfg, clock = self.config, time.perf_counter
-            t0 = clock()
-            logits = self.agent.forward_policy(batch.obs)
-            values = self.agent.value(batch.obs)
-            actor, critic, entropy = actor_critic_losses(logits, values, batch.action, batch.returns,
-                                                         batch.actor_mask)
-            loss = actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
-            if cfg.loss_scale == "mean":
-                loss = loss / max(batch.num_transitions, 1)
-            t1 = clock()
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            norm = old_clip_grad_norm(self.params, cfg.grad_clip)
-            t2 = clock()
-            self.optimizer.step()
-            t3 = clock()
-        self.timers["learn_forward"] += t1 - t0
-        self.timers["learn_backward"] += t2 - t1
-        self.timers["learn_step"] += t3 - t2
-        n = max(batch.num_transitions, 1)
-        return {"actor": actor.item() / n, "critic": critic.item() / n, "entropy": entropy.item() / n,
-                "grad_norm": norm}
+            return super().update(batch)
 
 
 # --- the benchmark ------------------------------------------------------------------------------------
@@ -260,7 +243,7 @@ def main() -> None:
           f"(mean {np.mean(sizes):.0f}); torch threads after sampling: {trainer_threads}, config: {cfg.threads}")
 
     # numbers: the same updates from the same state
-    check_old = OldLearner(copy.deepcopy(agent), cfg, cfg.threads)
+    check_old = OldLearner(copy.deepcopy(agent), cfg)
     check_new = ActorCriticLearner(copy.deepcopy(agent), cfg)
     for i, b in enumerate(batches):
         lo, ln = check_old.update(b), check_new.update(b)
@@ -270,21 +253,19 @@ def main() -> None:
 
     variants: dict[str, ActorCriticLearner] = {}
     if not args.skip_old:
-        variants[f"old ({trainer_threads} thr)"] = OldLearner(copy.deepcopy(agent), cfg, None)
-    variants[f"old-{cfg.threads}thread"] = OldLearner(copy.deepcopy(agent), cfg, cfg.threads)
+        # as the trainer had it: on the threads numba's start-up left
+        variants[f"old ({trainer_threads} thr)"] = OldLearner(copy.deepcopy(agent),
+                                                               dataclasses.replace(cfg, threads=trainer_threads))
+    variants[f"old-{cfg.threads}thread"] = OldLearner(copy.deepcopy(agent), cfg)
     variants["new"] = ActorCriticLearner(copy.deepcopy(agent), cfg)
     keys = ("learn_forward", "learn_backward", "learn_step")
     totals = {name: dict.fromkeys((*keys, "cpu", "n"), 0.0) for name in variants}
-    for name, learner in variants.items():  # warm-up: numba, first optimiser state, allocator
-        if name.startswith("old ("):
-            torch.set_num_threads(trainer_threads)
+    for learner in variants.values():  # warm-up: numba, first optimiser state, allocator
         for b in batches[:2]:
             learner.update(b)
     step = 0
     for _ in range(args.repeats):
         for name, learner in variants.items():
-            if name.startswith("old ("):
-                torch.set_num_threads(trainer_threads)  # as the trainer would have it
             for k in keys:
                 learner.timers[k] = 0.0
             c0 = time.thread_time()

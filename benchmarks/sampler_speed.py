@@ -17,6 +17,7 @@ alike); times are this thread's CPU time (``time.thread_time``) and wall time.
   not the wall time, is what can be compared.
 
     python benchmarks/sampler_speed.py --world craft --rounds 2 --updates 30 --repeats 3
+    python benchmarks/sampler_speed.py --configs torch exact fused+fused-learner+overlap
 """
 
 from __future__ import annotations
@@ -90,7 +91,10 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=30, help="updates per round (warm-up and measured)")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--calls", type=int, default=500, help="forward calls per timing")
-    p.add_argument("--configs", nargs="+", default=["torch", "exact", "fused", "fused+overlap", "exact+overlap"])
+    p.add_argument("--configs", nargs="+",
+                   default=["exact", "fused", "fused+fused-learner", "fused+overlap", "fused+fused-learner+overlap"],
+                   help="FORWARD[+fused-learner][+overlap]: a --sampler-forward path, optionally with "
+                        "--learner fused and --overlap true")
     args = p.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}, {args.world} {args.agent}, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S')}")
@@ -107,8 +111,12 @@ def main() -> None:
     trainers = {}
     thread_cpu: dict[str, list[float]] = {}
     for name in args.configs:
-        fwd, _, ov = name.partition("+")
-        t = Trainer(TrainConfig(**base, sampler_forward=fwd, overlap=ov == "overlap"), tmp / name)
+        fwd, *flags = name.split("+")
+        unknown = set(flags) - {"overlap", "fused-learner"}
+        if unknown:
+            p.error(f"--configs {name}: unknown part(s) {', '.join(sorted(unknown))} (known: overlap, fused-learner)")
+        t = Trainer(TrainConfig(**base, sampler_forward=fwd, overlap="overlap" in flags,
+                                learner="fused" if "fused-learner" in flags else "torch"), tmp / name)
         t._restore(state)
         acc = thread_cpu[name] = [0.0, 0.0]  # CPU of sample() in the main thread, in the sampler thread
         t.sampler.sample = timed(t.sampler.sample, acc)

@@ -31,7 +31,7 @@ MAX_STEPS = 100
 MAX_SUBTASK_STEPS = 15
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _begin(stop_requested, active, sub_steps, max_sub, is_stop, forced, acting):
     for i in range(stop_requested.shape[0]):
         if not active[i]:
@@ -46,7 +46,7 @@ def _begin(stop_requested, active, sub_steps, max_sub, is_stop, forced, acting):
         acting[i] = not s
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _end(active, is_stop, world_reward, world_terminated, goal, goal_reward, task, pointer,
          sub_steps, t, lengths, max_steps, reward, terminated, truncated, completed, forced, pay_forced):
     for i in range(active.shape[0]):
@@ -74,7 +74,7 @@ def _end(active, is_stop, world_reward, world_terminated, goal, goal_reward, tas
         truncated[i] = (not term) and t[i] >= max_steps
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _restart(mask, cumulative, states, task, pointer, sub_steps, t):
     for i in range(mask.shape[0]):
         if mask[i]:
@@ -84,7 +84,7 @@ def _restart(mask, cumulative, states, task, pointer, sub_steps, t):
             t[i] = 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _symbols(task, pointer, table, lengths, out):
     for i in range(task.shape[0]):
         p = pointer[i]

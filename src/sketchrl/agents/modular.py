@@ -23,6 +23,7 @@ import math
 import torch
 from torch import nn
 
+from sketchrl.agents.ac_gradient import ac_gradients
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import INITS, AgentConfig
 from sketchrl.agents.critic import Critic
@@ -109,6 +110,11 @@ class ModularAgent(Agent):
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
         return self.critic(obs)
+
+    def ac_gradients(self, obs: ObsBatch, action: torch.Tensor, returns: torch.Tensor, actor_mask: torch.Tensor,
+                     **coefs: float) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
+        """The actor-critic losses and gradients in one kernel (``--learner fused``; :mod:`sketchrl.agents.ac_gradient`)."""
+        return ac_gradients(self.policies, self.critic, obs, action, returns, actor_mask, **coefs)
 
     def sampler_forward(self, fused: bool = False) -> SamplerForward:
         """The sampler's forward + draw over these weights (:mod:`sketchrl.agents.sampler_forward`)."""

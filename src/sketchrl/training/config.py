@@ -33,6 +33,8 @@ SAMPLERS = ("stream", "episodes")
 ADVANCE_WEIGHTS = ("keep", "uniform")
 #: the sampler's policy forward paths (:mod:`sketchrl.training.sampler`)
 SAMPLER_FORWARDS = ("exact", "fused", "torch")
+#: how the learner computes the ac rule's loss and gradients
+LEARNER_KERNELS = ("torch", "fused")
 #: ``--progress`` values; the old booleans still work (true = bar, false = off)
 PROGRESS_MODES = ("auto", "bar", "lines", "off")
 
@@ -120,6 +122,7 @@ class TrainConfig:
     sampler: str = _f("stream", "stream (num_envs copies run continuously; a batch holds the episodes that completed, which may have started under older policies) or episodes (the authors': num_envs fresh episodes run to completion under the current policy each rollout, rollouts repeated until batch_transitions non-forced transitions exist, the first batch_transitions kept and the rest dropped; every sampled episode is counted)", choices=SAMPLERS)
     sparse: bool = _f(True, "feed sparse (active-index) features when the world and agent support them")
     sampler_forward: str = _f("exact", "the sampler's policy forward + action draw: exact (numba kernels + torch's matmul and softmax; the same actions as torch bit for bit), fused (one numba kernel; agrees to float32 rounding, so runs differ from the default's), torch (the agent's torch forward)", choices=SAMPLER_FORWARDS)
+    learner: str = _f("torch", "how the learner computes the ac update's gradients: torch (autograd over the agent's torch forward) or fused (one numba kernel over each row's own subpolicy, for the modular and independent agents; agrees to float32 rounding, so runs differ from torch's)", choices=LEARNER_KERNELS)
     overlap: bool = _f(False, "sample the next batch in a second thread while the learner computes its gradient (the policy that samples is one update behind: batch i+1 comes from the weights before update i); off = the paper's synchronous update")
     # --- runtime
     threads: int = _f(1, "threads of torch's ops and of numba's parallel env kernels (1 is fastest here: the batches are small and the machine is shared; 2+ threads wait on each other when cores are busy)")
@@ -178,6 +181,8 @@ class TrainConfig:
         need(self.update in UPDATES, "update", f"must be one of {', '.join(UPDATES)}")
         need(self.sampler_forward in SAMPLER_FORWARDS, "sampler_forward",
              f"must be one of {', '.join(SAMPLER_FORWARDS)}")
+        need(self.learner in LEARNER_KERNELS, "learner", f"must be one of {', '.join(LEARNER_KERNELS)}")
+        need(self.learner == "torch" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
         need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
         need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
         need(self.options is None or (isinstance(self.options, int) and self.options >= 1), "options",

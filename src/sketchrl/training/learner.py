@@ -18,6 +18,12 @@ batch of transitions with Monte-Carlo returns R:
 * RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm);
   sparse first-layer gradients are applied row-lazily (:mod:`sketchrl.training.optim`).
 
+``--learner fused``: the same ``ac`` loss and gradients from one numba kernel
+over each row's own subpolicy (:mod:`sketchrl.agents.ac_gradient`; the modular
+and independent agents), then the same clip and optimiser; equal to autograd's
+to float32 rounding, so a run drifts from the torch learner's after a few
+updates.
+
 ``ppo`` (an option beside the paper; continuous agents): GAE(``gae_lambda``)
 advantages from the critic (an episode's last step is not bootstrapped, as in
 the paper; the advantages are normalised), ``ppo_epochs`` passes of
@@ -110,6 +116,10 @@ class Learner:
         if config.entropy_actions != "all" and not hasattr(self.head, "move_entropy"):
             raise ValueError(f"config: --entropy-actions {config.entropy_actions} needs a discrete agent "
                              f"(its policy has a STOP logit to leave out); {config.world!r} is {agent.action_kind}")
+        self.fused = config.learner == "fused"
+        if self.fused and not hasattr(agent, "ac_gradients"):
+            raise ValueError(f"config: --learner fused has no kernel for agent {agent.name!r} "
+                             "(it covers the modular and independent agents; use --learner torch)")
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
         #: called right before every optimiser step (the trainer's --overlap waits there for the
         #: sampler thread, which reads the weights the step writes)
@@ -119,21 +129,27 @@ class Learner:
         """One update; returns per-transition mean losses and the pre-clip gradient norm."""
         if torch.get_num_threads() != self.config.threads:  # something reset them (see sketchrl.threads)
             pin_threads(self.config.threads)
-        return self._ppo(batch) if self.mode == "ppo" else self._ac(batch)
+        if self.mode == "ppo":
+            return self._ppo(batch)
+        return self._ac_fused(batch) if self.fused else self._ac(batch)
 
     def _total(self, actor: torch.Tensor, critic: torch.Tensor, entropy: torch.Tensor) -> torch.Tensor:
         cfg = self.config
         return actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
 
-    def _step(self, loss: torch.Tensor) -> float:
-        """Backward, clip, optimiser step; returns the pre-clip gradient norm."""
+    def _step(self, loss: torch.Tensor | float, grads: dict[torch.Tensor, torch.Tensor] | None = None) -> float:
+        """Backward (or the given gradients), clip, optimiser step; returns the pre-clip gradient norm."""
         clock = time.perf_counter
         t0 = clock()
         self.optimizer.zero_grad(set_to_none=True)
-        value = float(loss.detach())
+        value = float(loss.detach()) if isinstance(loss, torch.Tensor) else float(loss)
         if not math.isfinite(value):
             raise NonFiniteError(f"the loss is {value} (not finite) at optimiser step {self._steps() + 1}")
-        loss.backward()
+        if grads is None:
+            loss.backward()  # type: ignore[union-attr]
+        else:
+            for p, g in grads.items():
+                p.grad = g
         norm = clip_grad_norm(self.params, self.config.grad_clip)
         if not math.isfinite(norm):
             self.optimizer.zero_grad(set_to_none=True)
@@ -164,6 +180,21 @@ class Learner:
         norm = self._step(loss)
         n = max(batch.num_transitions, 1)
         return {"actor": actor.item() / n, "critic": critic.item() / n, "entropy": entropy.item() / n,
+                "grad_norm": norm}
+
+    def _ac_fused(self, batch: Batch) -> dict[str, float]:
+        """:meth:`_ac` with the loss and gradients from the agent's kernel (``--learner fused``)."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        n = max(batch.num_transitions, 1)
+        scale = 1.0 / n if cfg.loss_scale == "mean" else 1.0
+        sums, grads = self.agent.ac_gradients(  # type: ignore[attr-defined]
+            batch.obs, batch.action, batch.returns, batch.actor_mask, scale=scale,
+            entropy_coef=cfg.entropy_coef, critic_coef=cfg.critic_coef, moves=cfg.entropy_actions == "moves")
+        loss = scale * (sums["actor"] - cfg.entropy_coef * sums["entropy"] + cfg.critic_coef * sums["critic"])
+        self.timers["learn_forward"] += time.perf_counter() - t0
+        norm = self._step(loss, grads)
+        return {"actor": sums["actor"] / n, "critic": sums["critic"] / n, "entropy": sums["entropy"] / n,
                 "grad_norm": norm}
 
     def _ppo(self, batch: Batch) -> dict[str, float]:

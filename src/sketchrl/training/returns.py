@@ -23,7 +23,7 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def gather_episodes(envs, starts, ends, cap, rewards, gamma, slot_out, env_out, return_out, episode_reward):
     """Fill the flat transition index (slot, env) and returns of every listed episode.
 

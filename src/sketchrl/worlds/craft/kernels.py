@@ -141,12 +141,12 @@ class batched:  # noqa: N801 (used as a decorator)
     """
 
     def __init__(self, func):
-        self.parallel = nb.njit(cache=True, parallel=True)(func)
+        self.parallel = nb.njit(cache=True, nogil=True, parallel=True)(func)
         serial = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial",
                                     func.__defaults__, func.__closure__)
         serial.__qualname__ = func.__qualname__ + "_serial"
         serial.__doc__ = func.__doc__
-        self.serial = nb.njit(cache=True)(serial)
+        self.serial = nb.njit(cache=True, nogil=True)(serial)
         self.__doc__ = func.__doc__
 
     def on(self, n: int):

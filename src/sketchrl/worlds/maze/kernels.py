@@ -106,7 +106,7 @@ def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, s):
         n_keys[i] = k + 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def reset_kernel(mask, tasks, states, layout, s):
     """Build the mazes of the copies in ``mask`` for their ``tasks`` (a MazeLayout, a MazeState)."""
     (walk_dx, walk_dy, walk_len, bbox, extra_dx, extra_dy, size, extra_max, extra_tries, key_p, extra_key_p,
@@ -154,7 +154,7 @@ def reset_kernel(mask, tasks, states, layout, s):
         pos[i, 1] = size * start[i, 1] + size // 2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def step_kernel(actions, acting, use, move_dx, move_dy, size, pos, n_doors, door_x, door_y, door_locked,
                 n_keys, key_x, key_y, key_door, key_alive):
     """Apply the actions of the ``acting`` copies; returns how many were out of range (those do nothing).
@@ -208,7 +208,7 @@ def _sense(out, j, group, x, y, ox, oy, radius):
         out[j, group + 3] += s
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def features_kernel(out, rows, size, radius, pos, n_doors, door_x, door_y, door_rooms, door_locked, n_keys,
                     key_x, key_y, key_alive):
     """The 12 sensor features of copies ``rows`` into ``out`` (see the world module's docstring).
@@ -233,7 +233,7 @@ def features_kernel(out, rows, size, radius, pos, n_doors, door_x, door_y, door_
                 _sense(out, j, 8, x, y, key_x[i, k], key_y[i, k], radius)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def in_goal_kernel(size, pos, goal, out):
     """out[i]: whether copy i stands in its goal room."""
     for i in range(pos.shape[0]):

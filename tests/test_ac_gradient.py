@@ -9,21 +9,23 @@ import torch
 
 from sketchrl.agents.base import SpecInfo
 from sketchrl.agents.config import CRITIC_KINDS, AgentConfig
+from sketchrl.agents.joint import JointAgent
 from sketchrl.agents.modular import ModularAgent
-from sketchrl.agents.policy import CategoricalStop
+from sketchrl.agents.policy import CategoricalStop, GaussianStop
 from sketchrl.env import make_sketch_env
 from sketchrl.training import runs
-from sketchrl.training.learner import actor_critic_losses
+from sketchrl.training.learner import Learner, actor_critic_losses
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.trainer import Trainer, resume
 from test_sampler_forward import stable, toy  # noqa: F401  (the corridor fixture)
 
 
-def craft_batch(critic: str, seed: int = 0, n: int = 64, steps: int = 6, world: str = "craft"):
+def craft_batch(critic: str, seed: int = 0, n: int = 64, steps: int = 6, world: str = "craft",
+                agent_cls: type = ModularAgent):
     """An agent with perturbed weights and critic, and a batch of real observations (sparse where the world has them)."""
     env = make_sketch_env(world, n)
     sparse = world == "craft"
-    agent = ModularAgent(SpecInfo.from_env(env), AgentConfig(seed=seed, critic=critic))
+    agent = agent_cls(SpecInfo.from_env(env), AgentConfig(seed=seed, critic=critic))
     gen = torch.Generator().manual_seed(seed + 1)
     with torch.no_grad():
         for p in agent.parameters():
@@ -63,8 +65,9 @@ def autograd(agent, obs, action, returns, mask, scale, entropy_coef, critic_coef
 @pytest.mark.parametrize("critic", CRITIC_KINDS)
 @pytest.mark.parametrize("moves", [False, True])
 @pytest.mark.parametrize("world", ["craft", "maze"])
-def test_fused_losses_and_gradients_equal_autograd(critic, moves, world):
-    agent, obs, action, returns, mask = craft_batch(critic, seed=1 + int(moves), world=world)
+@pytest.mark.parametrize("agent_cls", [ModularAgent, JointAgent])
+def test_fused_losses_and_gradients_equal_autograd(critic, moves, world, agent_cls):
+    agent, obs, action, returns, mask = craft_batch(critic, seed=1 + int(moves), world=world, agent_cls=agent_cls)
     coefs = dict(scale=1.0 / len(obs), entropy_coef=0.05, critic_coef=0.7, moves=moves)
     want_losses, want = autograd(agent, obs, action, returns, mask, **coefs)
     losses, grads = agent.ac_gradients(obs, action, returns, mask, **coefs)
@@ -74,8 +77,9 @@ def test_fused_losses_and_gradients_equal_autograd(critic, moves, world):
     for p, g in grads.items():
         dense = g.to_dense() if g.is_sparse else g
         scale = float(want[p].abs().max()) + 1e-12
-        assert float((dense - want[p]).abs().max()) <= 2e-5 * scale, (world, critic, moves, tuple(p.shape))
-    assert float(want[agent.policies.w2].abs().max()) > 1e-4  # the comparison is not between zeros
+        assert float((dense - want[p]).abs().max()) <= 2e-5 * scale, (agent.name, world, critic, moves, tuple(p.shape))
+    policy = agent.policies if agent_cls is ModularAgent else agent.policy
+    assert float(want[policy.w2].abs().max()) > 1e-4  # the comparison is not between zeros
 
 
 def test_fused_first_layer_gradient_lists_exactly_the_rows_the_batch_read():
@@ -103,8 +107,9 @@ def test_forced_stop_rows_move_only_the_critic():
     assert float(grads[agent.critic.bias].abs().max()) > 0
 
 
-def test_fused_learner_runs_are_deterministic_and_resume_exactly(toy, tmp_path):  # noqa: F811
-    kw = dict(learner="fused", lr=0.01, rmsprop_initial=0.0)
+@pytest.mark.parametrize("agent", ["modular", "joint"])
+def test_fused_learner_runs_are_deterministic_and_resume_exactly(toy, tmp_path, agent):  # noqa: F811
+    kw = dict(learner="fused", lr=0.01, rmsprop_initial=0.0, agent=agent)
     full = Trainer(toy(**kw), tmp_path / "full")
     full.train()
     again = Trainer(toy(**kw), tmp_path / "again")
@@ -120,7 +125,7 @@ def test_fused_learner_runs_are_deterministic_and_resume_exactly(toy, tmp_path):
     for p, q in zip(full.agent.parameters(), resumed.agent.parameters(), strict=True):
         assert torch.equal(p, q)
     # the same run under autograd: the same first update to float32 rounding, then its own trajectory
-    ref = Trainer(toy(lr=0.01, rmsprop_initial=0.0), tmp_path / "ref")
+    ref = Trainer(toy(lr=0.01, rmsprop_initial=0.0, agent=agent), tmp_path / "ref")
     ref._round(None)
     first = runs.read_metrics(tmp_path / "ref")[0]
     mine = rows[0]
@@ -133,5 +138,12 @@ def test_fused_learner_refuses_what_it_cannot_compute(toy, tmp_path):  # noqa: F
         toy(learner="gpu").validate()
     with pytest.raises(ValueError, match="learner"):
         toy(learner="fused", update="ppo").validate()
-    with pytest.raises(ValueError, match="--learner fused has no kernel for agent 'joint'"):
-        Trainer(toy(learner="fused", agent="joint"), tmp_path / "joint")
+    class Gaussian(torch.nn.Module):  # an agent without the kernel (the continuous ones)
+        name, action_kind, policy_output = "gaussian", "continuous", GaussianStop(2)
+
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(3))
+
+    with pytest.raises(ValueError, match="--learner fused has no kernel for agent 'gaussian'"):
+        Learner(Gaussian(), toy(learner="fused"))

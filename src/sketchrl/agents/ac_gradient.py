@@ -61,8 +61,8 @@ def _dot(x, w, r):
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _ac_kernel(indices, values, counts, symbol, task, action, returns, mask,
-               w1, b1, w2t, b2, cw, cb, feature_size, per_task, linear, moves,
+def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, returns, mask,
+               w1, b1, w2t, b2, cw, cb, feature_size, critic_size, per_task, linear, moves,
                scale, entropy_coef, critic_coef, position,
                g_w1, g_b1, g_w2t, g_b2, g_cw, g_cb, sums):
     hidden = b1.shape[1]
@@ -92,9 +92,10 @@ def _ac_kernel(indices, values, counts, symbol, task, action, returns, mask,
         # critic
         head = task[b] if per_task else 0
         v = np.float64(cb[head])
+        nc = critic_counts[b]
         if linear:
-            cbase = head * feature_size
-            for k in range(n):
+            cbase = head * critic_size
+            for k in range(nc):
                 v += values[b, k] * cw[cbase + indices[b, k], 0]
         ret = np.float64(returns[b])
         err = ret - v
@@ -102,8 +103,7 @@ def _ac_kernel(indices, values, counts, symbol, task, action, returns, mask,
         dv = np.float32(2.0 * scale * critic_coef * (v - ret))
         g_cb[head] += dv
         if linear:
-            cbase = head * feature_size
-            for k in range(n):
+            for k in range(nc):
                 g_cw[cbase + indices[b, k], 0] += values[b, k] * dv
         if not mask[b]:
             continue
@@ -166,7 +166,8 @@ def _ac_kernel(indices, values, counts, symbol, task, action, returns, mask,
 
 def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action: torch.Tensor,
                  returns: torch.Tensor, actor_mask: torch.Tensor, *, scale: float, entropy_coef: float,
-                 critic_coef: float, moves: bool) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
+                 critic_coef: float, moves: bool, critic_counts: np.ndarray | None = None,
+                 ) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
     """Losses (summed over the batch, unscaled) and each parameter's gradient.
 
     ``policies`` is a :class:`~sketchrl.agents.modular.SymbolMLPs`, ``critic`` a
@@ -174,6 +175,10 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
     "entropy"}, {parameter: gradient})``, the first layer's gradient a coalesced
     sparse COO tensor of the rows the batch read. Dense observations (the maze's
     12 features) are read as sparse rows with every feature active.
+
+    ``critic_counts``: the critic reads only each row's first ``critic_counts[b]``
+    entries (the joint agent's policy input appends the sketch code to the
+    features the critic sees); default: all of them.
     """
     per_task, linear = CRITIC_LAYOUT[critic.kind]
     f = policies.feature_size
@@ -186,6 +191,8 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
         values = np.ascontiguousarray(obs.features.numpy())
         indices = np.broadcast_to(np.arange(f, dtype=np.int32), values.shape).copy()
         counts = np.full(len(obs), f, np.int32)
+    if critic_counts is None:
+        critic_counts = counts
     symbol = obs.symbol.numpy()
     w1 = policies.w1.detach().numpy()
     position = np.zeros(w1.shape[0], np.int64)
@@ -199,9 +206,10 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
     cw = critic.weight.detach().numpy() if linear else np.zeros((1, 1), np.float32)
     g_cw = np.zeros(cw.shape, np.float32)
     sums = np.zeros(3, np.float64)
-    _ac_kernel(indices, values, counts, symbol, obs.task.numpy(), action.numpy(), returns.numpy(),
+    _ac_kernel(indices, values, counts, np.ascontiguousarray(critic_counts, np.int32), symbol, obs.task.numpy(), action.numpy(), returns.numpy(),
                actor_mask.numpy(), w1, policies.b1.detach().numpy(), w2t,
-               policies.b2.detach().numpy(), cw, critic.bias.detach().numpy(), f, per_task, linear, moves,
+               policies.b2.detach().numpy(), cw, critic.bias.detach().numpy(), f, critic.feature_size,
+               per_task, linear, moves,
                float(scale), float(entropy_coef), float(critic_coef), position,
                g_w1, g_b1, g_w2t, g_b2, g_cw, g_cb, sums)
     grads = {

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from sketchrl.agents.ac_gradient import ac_gradients
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
 from sketchrl.agents.critic import Critic
@@ -134,6 +135,19 @@ class JointAgent(Agent):
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
         return self.critic(obs)
+
+    def ac_gradients(self, obs: ObsBatch, action: torch.Tensor, returns: torch.Tensor, actor_mask: torch.Tensor,
+                     **coefs: float) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
+        """The actor-critic losses and gradients in one kernel over the written-out policy input
+        (``--learner fused``; the critic reads the features alone)."""
+        if obs.sparse:
+            k = obs.active_indices.shape[1]
+            raw = (obs.active_counts.numpy() if obs.active_counts is not None
+                   else np.full(len(obs), k, np.int32))
+        else:
+            raw = np.full(len(obs), self.info.feature_size, np.int32)
+        return ac_gradients(self.policy, self.critic, self.policy_input(obs), action, returns, actor_mask,
+                            critic_counts=raw, **coefs)
 
     def sampler_forward(self, fused: bool = False) -> SamplerForward:
         """The sampler's forward + draw over these weights (:mod:`sketchrl.agents.sampler_forward`)."""

@@ -19,8 +19,8 @@ batch of transitions with Monte-Carlo returns R:
   sparse first-layer gradients are applied row-lazily (:mod:`sketchrl.training.optim`).
 
 ``--learner fused``: the same ``ac`` loss and gradients from one numba kernel
-over each row's own subpolicy (:mod:`sketchrl.agents.ac_gradient`; the modular
-and independent agents), then the same clip and optimiser; equal to autograd's
+over each row's own subpolicy (:mod:`sketchrl.agents.ac_gradient`; the modular,
+independent and joint agents), then the same clip and optimiser; equal to autograd's
 to float32 rounding, so a run drifts from the torch learner's after a few
 updates.
 
@@ -119,7 +119,7 @@ class Learner:
         self.fused = config.learner == "fused"
         if self.fused and not hasattr(agent, "ac_gradients"):
             raise ValueError(f"config: --learner fused has no kernel for agent {agent.name!r} "
-                             "(it covers the modular and independent agents; use --learner torch)")
+                             "(it covers the modular, independent and joint agents; use --learner torch)")
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
         #: called right before every optimiser step (the trainer's --overlap waits there for the
         #: sampler thread, which reads the weights the step writes)

@@ -73,8 +73,8 @@ def test_report_has_mean_and_spread_over_seeds(tmp_path: Path) -> None:
         assert cli.main(job.train_argv(tmp_path)) == 0
     path = rp.write_report(jobs, tmp_path, "craft")
     text = path.read_text()
-    assert "## Over seeds" in text and "| craft-modular | Figure 4a | 0, 1 |" in text
-    assert "Table 1, multitask column" in text and "(2 seeds)" in text
+    assert "## Over seeds" in text and "| craft-modular | Figure 4a | 2 | 0, 1 |" in text
+    assert "## Table 1" in text  # the per-run report's (its multitask column counts paper-settings runs only)
     assert list((tmp_path / "report").glob("compare_craft*.png"))
 
 

@@ -105,20 +105,6 @@ def seed_groups(runs: Sequence[Run], world: str) -> dict[str, list[Run]]:
     return groups
 
 
-def seed_spread_table(groups: dict[str, list[Run]]) -> str:
-    """Per settings group: runs, seeds, episodes, and the mean, min and max of the final mean reward."""
-    header = ["settings", "runs", "seeds", "episodes (M)", "mean", "min", "max", "eval mean"]
-    rows = []
-    for label, members in groups.items():
-        final = [r.final_mean_reward for r in members]
-        evals = [e for e in (r.eval_mean_reward() for r in members) if e is not None]
-        eps = sorted({round(r.final_episodes / 1e6, 2) for r in members})
-        seeds = ", ".join(str(r.seed) for r in members)
-        rows.append([label, str(len(members)), seeds, ", ".join(f"{e:g}" for e in eps),
-                     tables.fmt(sum(final) / len(final)), tables.fmt(min(final)), tables.fmt(max(final)),
-                     tables.fmt(sum(evals) / len(evals)) + f" (n={len(evals)})" if evals else "–"])
-    return tables._markdown(header, rows)
-
 def authors_overlay(run: Run):
     """``(episodes, mean reward, label)`` of the authors' own run of this run's agent and world, or None."""
     theirs = authors_runs.authors_run(run.world, run.agent)
@@ -195,7 +181,7 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
             report.figures.append(path)
             md += ["Spread over seeds: runs grouped by their settings apart from the seed (final mean "
                    "reward, last full round; partial runs count at the budget they reached):", "",
-                   f"![{world} seed spread]({path.name})", "", seed_spread_table(groups), ""]
+                   f"![{world} seed spread]({path.name})", "", tables.seed_spread_table(groups), ""]
 
     per_task_eval = tables.eval_task_table(runs)
     if per_task_eval:

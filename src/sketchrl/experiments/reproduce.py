@@ -29,7 +29,6 @@ beside the authors' number.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import subprocess
 import sys
@@ -39,9 +38,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from sketchrl.experiments import reference, tables
+from sketchrl.experiments import tables
 from sketchrl.experiments.presets import PRESETS, Preset
 from sketchrl.experiments.reference import PAPER_EPISODES
 from sketchrl.training import runs
@@ -283,41 +280,6 @@ def run_jobs(jobs: Sequence[Job], out: Path, parallel: int = 1, ray_address: str
 
 
 # --- the report ------------------------------------------------------------------------------
-def _std(values: Sequence[float]) -> float:
-    return float(np.std(values, ddof=1)) if len(values) > 1 else math.nan
-
-
-def seeds_table(groups: Mapping[str, list[runs.Run]]) -> str:
-    """Per preset: seeds, episodes, mean / sd / min / max over seeds of the final mean reward, the paper's."""
-    header = ["preset", "figure", "seeds", "episodes (min)", "mean reward", "sd", "min", "max",
-              "eval mean", "paper @3M", "gap (mean)"]
-    rows = []
-    for name, group in groups.items():
-        finals = [r.final_mean_reward for r in group]
-        evals = [v for v in (r.eval_mean_reward() for r in group) if v is not None]
-        ref = tables.run_reference(group[0])
-        mean = float(np.mean(finals))
-        figure = ALL_PRESETS[name].figure if name in ALL_PRESETS else ""
-        rows.append([name, figure, ", ".join(str(r.seed) for r in group),
-                     f"{min(r.final_episodes for r in group):,}", tables.fmt(mean), tables.fmt(_std(finals)),
-                     tables.fmt(min(finals)), tables.fmt(max(finals)),
-                     tables.fmt(float(np.mean(evals))) if evals else "–", tables.fmt(ref, 2),
-                     tables.fmt_gap(mean, ref)])
-    return tables._markdown(header, rows)
-
-
-def table1_multitask(groups: Mapping[str, list[runs.Run]]) -> str:
-    """Table 1's multitask column (craft), ours (mean ± sd over seeds) beside the paper's row."""
-    rows = []
-    paper = {**reference.MEAN_REWARD["craft"], "option_critic": 0.47}  # Table 1 prints .47 (Figure 4a .48)
-    for agent in ("joint", "independent", "option_critic", "modular"):
-        group = groups.get(f"craft-{agent}", [])
-        finals = [r.final_mean_reward for r in group]
-        ours = (f"{np.mean(finals):.3f} ± {tables.fmt(_std(finals))} ({len(finals)} seeds)" if finals else "–")
-        rows.append([reference.label(agent), ours, tables.fmt(paper.get(agent), 2)])
-    return tables._markdown(["agent", "multitask, ours", "multitask, paper"], rows)
-
-
 def write_report(jobs: Sequence[Job], out: Path, suite: str = "") -> Path | None:
     """``OUT/report/report.md`` (and figures) for the jobs' runs that logged a round; None if none did."""
     from sketchrl.experiments.report import build_report
@@ -342,13 +304,10 @@ def write_report(jobs: Sequence[Job], out: Path, suite: str = "") -> Path | None
     intro += ["## Over seeds", "",
               "Final mean reward (last logged round, undrawn tasks count 0) per preset: mean, sample "
               "standard deviation, min and max over its seeds, beside the authors' number "
-              "(docs/paper.md section 8: one run each, not a mean over seeds).", "",
-              seeds_table(groups), ""]
-    if any(name.startswith("craft-") for name in groups):
-        intro += ["### Table 1, multitask column (craft)", "",
-                  "The zero-shot and adaptation columns need held-out training runs (issue 11); the "
-                  "paper's row: Joint .49 / .01 / -, Independent .44 / - / .01, Option-critic .47 / - / .42, "
-                  "Modular .89 / .77 / .76.", "", table1_multitask(groups), ""]
+              "(docs/paper.md section 8: one run each, not a mean over seeds). Table 1 is in the "
+              "per-run report below.", "",
+              tables.seed_spread_table(groups, "preset", {name: ALL_PRESETS[name].figure
+                                                         for name in groups if name in ALL_PRESETS}), ""]
     text = "\n".join(intro) + "\n" + report.markdown.replace("# sketchrl report", "# Per run", 1)
     path = report_dir / "report.md"
     tmp = path.with_name("report.md.tmp")

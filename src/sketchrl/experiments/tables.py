@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from sketchrl.experiments import reference
@@ -173,6 +173,37 @@ def ablation_table(runs: Sequence[Run], field: str) -> str:
                      fmt_gap(run.final_mean_reward, ref)])
     return _markdown([field, "run", "episodes", "mean reward (last full round)", f"at {common:,} episodes",
                       "paper @3M", "gap"], rows)
+
+
+def _sd(values: Sequence[float]) -> float:
+    """Sample standard deviation (NaN for fewer than two values)."""
+    if len(values) < 2:
+        return math.nan
+    mean = sum(values) / len(values)
+    return math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+
+
+def seed_spread_table(groups: Mapping[str, Sequence[Run]], label: str = "settings",
+                      figures: Mapping[str, str] | None = None) -> str:
+    """Per group of runs (seeds of one setting): the final mean reward's mean, sd, min and max, beside the paper's.
+
+    ``figures``: a paper figure per group name, shown as a column (``sketchrl reproduce``'s presets).
+    """
+    header = [label, *(["figure"] if figures is not None else []), "runs", "seeds", "episodes (M)", "mean", "sd",
+              "min", "max", "eval mean", "paper @3M", "gap (mean)"]
+    rows = []
+    for name, members in groups.items():
+        final = [r.final_mean_reward for r in members]
+        evals = [e for e in (r.eval_mean_reward() for r in members) if e is not None]
+        eps = sorted({round(r.final_episodes / 1e6, 2) for r in members})
+        mean = sum(final) / len(final)
+        ref = run_reference(members[0])
+        rows.append([name, *([figures.get(name, "")] if figures is not None else []), str(len(members)),
+                     ", ".join(str(r.seed) for r in members), ", ".join(f"{e:g}" for e in eps), fmt(mean),
+                     fmt(_sd(final)), fmt(min(final)), fmt(max(final)),
+                     fmt(sum(evals) / len(evals)) + f" (n={len(evals)})" if evals else "–", fmt(ref, 2),
+                     fmt_gap(mean, ref)])
+    return _markdown(header, rows)
 
 
 # --- Table 1: multitask / zero-shot / adaptation ------------------------------------

@@ -37,4 +37,4 @@ def test_runs_differing_only_in_seed_share_a_group_and_a_preset_names_its_group(
     assert not (tmp_path / "report" / "seeds_craft.png").exists()  # one run per group: nothing to spread
     row = next(line for line in report.markdown.splitlines() if line.startswith("| Modular, paper | 4 |"))
     # finals (0.7, 0.8, 0.0, 0.7): mean 0.55, min 0, max 0.8
-    assert "| 0, 1, 2, 4 | 0.04 | 0.550 | 0.000 | 0.800 | – |" in row
+    assert "| 0, 1, 2, 4 | 0.04 | 0.550 | 0.370 | 0.000 | 0.800 | – |" in row  # mean, sd, min, max

@@ -46,13 +46,22 @@ def test_robust_fills_its_fields_and_an_explicit_flag_overrides_one():
     assert cfg.lr == TrainConfig().lr  # fields the preset does not name keep the defaults
 
 
+def test_fast_turns_on_the_fused_kernels_and_overlap_and_a_flag_turns_one_off():
+    cfg = parse("--preset", "fast")
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.preset) == ("fused", "fused", True, "fast")
+    cfg = parse("--preset", "fast", "--overlap", "false")
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap) == ("fused", "fused", False)
+    assert {k: v for k, v in cfg.to_dict().items() if k not in SETTINGS_PRESETS["fast"] and k != "preset"} == \
+        {k: v for k, v in TrainConfig().to_dict().items() if k not in SETTINGS_PRESETS["fast"] and k != "preset"}
+
+
 def test_unknown_presets_are_refused_by_name():
     with pytest.raises(ValueError, match="unknown --preset 'robustt'"):
         apply_preset(TrainConfig(), "robustt")
-    with pytest.raises(ValueError, match="--preset must be one of paper, robust"):
-        TrainConfig(preset="fast").validate()
+    with pytest.raises(ValueError, match="--preset must be one of paper, robust, fast"):
+        TrainConfig(preset="quick").validate()
     with pytest.raises(SystemExit):
-        parse("--preset", "fast")
+        parse("--preset", "quick")
 
 
 @pytest.mark.parametrize(("flag", "value", "message"), [

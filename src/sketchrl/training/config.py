@@ -43,10 +43,13 @@ PROGRESS_MODES = ("auto", "bar", "lines", "off")
 #: fields; flags given beside it override them; the run's config.json records the resulting
 #: values and the preset's name. ``paper`` is the defaults; ``robust`` adds a patience cap with a
 #: floor to the curriculum's advance rule and restarts a run whose first round collapses
-#: (docs/robust.md has the evidence behind each value).
+#: (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's method with
+#: the fused kernels and samples the next batch while the learner updates (one update stale;
+#: docs/experiments.md, "Faster runs").
 SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3},
+    "fast": {"sampler_forward": "fused", "learner": "fused", "overlap": True},
 }
 
 #: settings a config.json written before they existed ran with (its run resumes unchanged)
@@ -128,7 +131,7 @@ class TrainConfig:
     threads: int = _f(1, "threads of torch's ops and of numba's parallel env kernels (1 is fastest here: the batches are small and the machine is shared; 2+ threads wait on each other when cores are busy)")
     tensorboard: bool = _f(True, "write TensorBoard events under tb/")
     progress: str = _f("auto", "progress display: auto (a bar on a terminal, one line per round otherwise), bar, lines, off; true/false are bar/off", choices=PROGRESS_MODES)
-    preset: str | None = _f(None, "a named settings preset (paper, robust; docs/robust.md) filling the fields it names; flags given beside it override them", choices=tuple(SETTINGS_PRESETS))
+    preset: str | None = _f(None, "a named settings preset (paper, robust, fast; docs/robust.md, docs/experiments.md) filling the fields it names; flags given beside it override them", choices=tuple(SETTINGS_PRESETS))
     # --- distributed sampling (the ray extra: pip install sketchrl[ray]; docs/cluster.md)
     ray: str | None = _f(None, "sample with Ray actors: 'local' (start a Ray instance here; the value when --ray is given alone), 'auto' (the cluster this machine belongs to) or an address (host:6379, ray://host:10001); default: the local sampler", nargs="?", const="local")
     workers: int = _f(1, "Ray rollout workers (actors); the --num-envs copies are split among them (1 worker gives exactly the local sampler's numbers)")

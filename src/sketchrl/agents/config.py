@@ -13,6 +13,9 @@ from dataclasses import dataclass
 CRITIC_KINDS = ("state+task", "state", "task", "none")
 #: initial weights of the discrete MLPs (:func:`sketchrl.agents.modular.init_bounds`)
 INITS = ("torch", "unit-scaling")
+#: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over
+#: choices (Bacon & Precup's code) or the expectation under the epsilon-greedy policy over options
+OC_BASELINES = ("max", "epsilon")
 
 
 #: option-critic: the number of options the paper used per world (others: 4)
@@ -42,8 +45,18 @@ class AgentConfig:
     options: int = 8
     #: option-critic: the termination gradient's margin xi (favours longer options)
     oc_xi: float = 0.01
+    #: option-critic: may epsilon's random choice be "terminate" (False: only the greedy choice ends the episode)
+    oc_random_terminate: bool = True
+    #: option-critic: one of :data:`OC_BASELINES`
+    oc_baseline: str = "max"
+    #: option-critic: deliberation cost eta (Harb et al. 2018), paid by the critic on every switch
+    oc_deliberation_cost: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.oc_baseline not in OC_BASELINES:
+            raise ValueError(f"agent config: unknown oc_baseline {self.oc_baseline!r}; choose from {', '.join(OC_BASELINES)}")
+        if not self.oc_deliberation_cost >= 0:
+            raise ValueError(f"agent config: oc_deliberation_cost must be >= 0, got {self.oc_deliberation_cost!r}")
         if self.critic not in CRITIC_KINDS:
             raise ValueError(f"agent config: unknown critic {self.critic!r}; choose from {', '.join(CRITIC_KINDS)}")
         if self.init not in INITS:

@@ -40,7 +40,7 @@ from sketchrl.agents.config import AgentConfig
 from sketchrl.agents.modular import SymbolMLPs
 from sketchrl.agents.policy import CategoricalStop, sample_categorical
 from sketchrl.agents.sparse import sparse_linear
-from sketchrl.agents.stateful import StatefulAgent, epsilon_greedy
+from sketchrl.agents.stateful import StatefulAgent, epsilon_greedy, epsilon_greedy_expectation
 
 OPTION_CRITIC_SUBTASK_STEPS = 100
 #: Q_Omega's initial weights are U(+-this): small against the rewards (0/1, discounted), unlike the
@@ -101,6 +101,9 @@ class OptionCriticAgent(StatefulAgent):
         self.q = FeatureLinear(info.num_tasks, info.feature_size, k + 1, bound=Q_INIT_BOUND, generator=gen)
         self.register_buffer("epsilon", torch.tensor(0.2))
         self.xi = float(config.oc_xi)
+        self.random_terminate = bool(config.oc_random_terminate)
+        self.baseline = str(config.oc_baseline)
+        self.deliberation_cost = float(config.oc_deliberation_cost)
         self.option = np.zeros(0, np.int64)
 
     # --- the pieces --------------------------------------------------------------
@@ -120,6 +123,25 @@ class OptionCriticAgent(StatefulAgent):
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
         return self.q_values(obs).max(1).values
+
+    def random_choices(self, n: int) -> torch.Tensor | None:
+        """The choices (n, K + 1) epsilon's random draw may pick; None: every allowed one."""
+        if self.random_terminate:
+            return None
+        pool = torch.ones(n, self.num_options + 1, dtype=torch.bool)
+        pool[:, self.terminate] = False
+        return pool
+
+    def switch_value(self, q: torch.Tensor) -> torch.Tensor:
+        """``V_Omega(s)`` (B,) of the termination advantage, from ``q`` (B, K + 1) at states where an option runs.
+
+        ``max``: the max over choices; ``epsilon``: the expected value of the
+        epsilon-greedy choice at the current epsilon (the random draw's pool as
+        :meth:`act` draws it).
+        """
+        if self.baseline == "max":
+            return q.max(1).values
+        return epsilon_greedy_expectation(q, None, float(self.epsilon), self.random_choices(q.shape[0]))
 
     # --- acting --------------------------------------------------------------------
     def reset_memory(self, n: int) -> None:
@@ -143,7 +165,7 @@ class OptionCriticAgent(StatefulAgent):
         allowed = torch.ones(n, self.num_options + 1, dtype=torch.bool)
         allowed[~running, self.terminate] = False  # no "terminate" at the first decision
         eps = 0.0 if greedy else float(self.epsilon)
-        chosen = epsilon_greedy(self.q_values(obs), allowed, eps, generator)
+        chosen = epsilon_greedy(self.q_values(obs), allowed, eps, generator, self.random_choices(n))
         option = torch.where(choose, chosen, prev)
         logits = self.option_logits(obs, option.clamp(max=self.num_options - 1))
         action = logits.argmax(1) if greedy else sample_categorical(logits, generator)

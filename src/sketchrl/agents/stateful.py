@@ -87,12 +87,14 @@ def after_step(agent: Agent, action: np.ndarray, forced: np.ndarray) -> None:
 
 
 def epsilon_greedy(values: torch.Tensor, allowed: torch.Tensor | None, epsilon: float,
-                   generator: torch.Generator) -> torch.Tensor:
+                   generator: torch.Generator, random_allowed: torch.Tensor | None = None) -> torch.Tensor:
     """Per row: with probability ``epsilon`` a uniform allowed column, else the best allowed one.
 
-    ``values`` (n, C); ``allowed`` bool (n, C) or None (all). Draws exactly two
-    uniforms per row from ``generator`` whatever the outcome, so the stream's
-    position does not depend on the values.
+    ``values`` (n, C); ``allowed`` bool (n, C) or None (all). ``random_allowed``
+    (default: ``allowed``) narrows the columns the random draw picks from (the
+    greedy pick still spans ``allowed``); a row where it allows none draws from
+    ``allowed``. Draws exactly two uniforms per row from ``generator`` whatever
+    the outcome, so the stream's position does not depend on the values.
     """
     n, c = values.shape
     if allowed is None:
@@ -100,9 +102,32 @@ def epsilon_greedy(values: torch.Tensor, allowed: torch.Tensor | None, epsilon: 
     best = values.masked_fill(~allowed, float("-inf")).argmax(1)
     u = torch.rand(n, generator=generator)
     pick = torch.rand(n, generator=generator)
-    count = allowed.sum(1)
-    k = torch.clamp((pick * count).long(), max=c - 1)  # the k-th allowed column
-    rank = allowed.long().cumsum(1) - 1
-    hit = allowed & (rank == k.view(-1, 1))
+    pool = allowed if random_allowed is None else _random_pool(allowed, random_allowed)
+    count = pool.sum(1)
+    k = torch.clamp((pick * count).long(), max=c - 1)  # the k-th column of the pool
+    rank = pool.long().cumsum(1) - 1
+    hit = pool & (rank == k.view(-1, 1))
     random = hit.long().argmax(1)
     return torch.where(u < epsilon, random, best)
+
+
+def _random_pool(allowed: torch.Tensor, random_allowed: torch.Tensor) -> torch.Tensor:
+    pool = allowed & random_allowed
+    return torch.where(pool.any(1, keepdim=True), pool, allowed)
+
+
+def epsilon_greedy_expectation(values: torch.Tensor, allowed: torch.Tensor | None, epsilon: float,
+                               random_allowed: torch.Tensor | None = None) -> torch.Tensor:
+    """Per row, the expected value of :func:`epsilon_greedy`'s pick: ``(1 - eps) max + eps mean``.
+
+    The max spans ``allowed``, the mean the random draw's pool (``random_allowed``
+    within ``allowed``, as :func:`epsilon_greedy` draws). Ties do not matter: every
+    best column has the max's value.
+    """
+    n, c = values.shape
+    if allowed is None:
+        allowed = torch.ones(n, c, dtype=torch.bool, device=values.device)
+    best = values.masked_fill(~allowed, float("-inf")).max(1).values
+    pool = allowed if random_allowed is None else _random_pool(allowed, random_allowed)
+    mean = (values * pool).sum(1) / pool.sum(1).clamp(min=1)
+    return (1 - epsilon) * best + epsilon * mean

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sketchrl.agents.config import CRITIC_KINDS, INITS, AgentConfig, default_options
+from sketchrl.agents.config import CRITIC_KINDS, INITS, OC_BASELINES, AgentConfig, default_options
 from sketchrl.training.curriculum import MODES as CURRICULA
 from sketchrl.training.curriculum import SIGNALS as CURRICULUM_SIGNALS
 
@@ -77,6 +77,10 @@ class TrainConfig:
     init: str = _f("unit-scaling", "initial weights of the discrete agents' MLPs: unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases) or torch (nn.Linear's)", choices=INITS)
     options: int | None = _f(None, "option-critic: number of options K (default: 8 on craft, 4 on maze and others, the paper's)")
     oc_xi: float = _f(0.01, "option-critic: margin xi of the termination gradient (Bacon & Precup's 0.01; favours longer options)")
+    oc_random_terminate: bool = _f(True, "option-critic: may epsilon's random choice over options be \"terminate\" (the episode-ending STOP)? false: the random draw picks an option, terminate stays open to the greedy choice (docs/baselines-options.md)")
+    oc_baseline: str = _f("max", "option-critic: V(s) in the termination advantage Q(s, w) - V(s) + xi: max (the max over choices, as Bacon & Precup's code) or epsilon (its expectation under the epsilon-greedy policy over options, the V_Omega of their termination gradient theorem)", choices=OC_BASELINES)
+    oc_deliberation_cost: float = _f(0.0, "option-critic: deliberation cost eta (Harb et al. 2018): the critic pays eta on every option switch (U = (1 - beta) Q(s', w) + beta (max Q(s') - eta)) and the termination advantage gains + eta (0 = off)")
+    oc_double_q: bool = _f(False, "option-critic: double Q-learning target (van Hasselt et al. 2016): the switch value max Q_target(s') becomes Q_target(s', argmax of the online Q) (counters the max's overestimation)")
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar)", choices=CRITIC_KINDS)
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
@@ -188,6 +192,10 @@ class TrainConfig:
         need(self.options is None or (isinstance(self.options, int) and self.options >= 1), "options",
              "must be an integer >= 1")
         need(self.oc_xi >= 0, "oc_xi", "must be >= 0")
+        need(self.oc_baseline in OC_BASELINES, "oc_baseline", f"must be one of {', '.join(OC_BASELINES)}")
+        need(self.oc_deliberation_cost >= 0, "oc_deliberation_cost", "must be >= 0")
+        for name in ("oc_random_terminate", "oc_double_q"):
+            need(isinstance(getattr(self, name), bool), name, "must be true or false")
         need(self.tasks is None or len(self.tasks) > 0, "tasks", "must list at least one task")
         need(self.preset is None or self.preset in SETTINGS_PRESETS, "preset",
              f"must be one of {', '.join(SETTINGS_PRESETS)}")
@@ -208,7 +216,9 @@ class TrainConfig:
     def agent_config(self) -> AgentConfig:
         """The agent's settings taken from this config."""
         return AgentConfig(hidden=self.hidden, stop_bias=self.stop_bias, init=self.init, critic=self.critic,
-                           seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi)
+                           seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi,
+                           oc_random_terminate=self.oc_random_terminate, oc_baseline=self.oc_baseline,
+                           oc_deliberation_cost=self.oc_deliberation_cost)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

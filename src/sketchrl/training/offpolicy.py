@@ -125,7 +125,14 @@ class OptionCriticLearner(_OffPolicyLearner):
     * intra-option policy gradient (this batch): ``-log pi_w(a|s) (r + gamma U(w, s') - Q(s, w))``
       plus the entropy bonus, over rows where an option acted;
     * termination gradient (this batch): ``beta_w(s) (Q(s, w) - V(s) + xi)`` minimised over rows
-      into which option w was carried (``prev`` of the record), V = max over choices.
+      into which option w was carried (``prev`` of the record), V = max over choices
+      (``--oc-baseline epsilon``: its epsilon-greedy expectation, :meth:`OptionCriticAgent.switch_value`).
+
+    Options (docs/baselines-options.md, all off by default): ``--oc-deliberation-cost eta``
+    (Harb et al. 2018) puts ``- eta`` on the switch term of U in both the Q target and the
+    policy gradient's estimate, and ``+ eta`` in the termination advantage; ``--oc-double-q``
+    evaluates the switch term ``max_c' Q_target(s', c')`` of the Q target as
+    ``Q_target(s', argmax_c' Q(s', c'))``, the online network's choice.
     """
 
     def __init__(self, agent: OptionCriticAgent, config: TrainConfig):
@@ -147,7 +154,8 @@ class OptionCriticLearner(_OffPolicyLearner):
         self.q.replay.add(cols, successful)
         losses = option_critic_losses(agent, batch.obs, batch.action, batch.reward, torch.from_numpy(choice),
                                       torch.from_numpy(prev), torch.from_numpy(nxt),
-                                      torch.from_numpy(cols["terminal"]), self.gamma, agent.xi, self.head)
+                                      torch.from_numpy(cols["terminal"]), self.gamma, agent.xi, self.head,
+                                      deliberation_cost=agent.deliberation_cost)
         n = max(batch.num_transitions, 1)
         loss = (losses["actor"] - self.config.entropy_coef * losses["entropy"] + losses["termination"]) / n
         t1 = clock()
@@ -174,7 +182,11 @@ class OptionCriticLearner(_OffPolicyLearner):
             nq = agent.q_values(nobs, self.q.target)
             w = choice.clamp(max=k - 1).view(-1, 1)
             nbeta = agent.termination(nobs).gather(1, w).squeeze(1)
-            u = (1 - nbeta) * nq.gather(1, w).squeeze(1) + nbeta * nq.max(1).values
+            if self.config.oc_double_q:
+                switch = nq.gather(1, agent.q_values(nobs).argmax(1, keepdim=True)).squeeze(1)
+            else:
+                switch = nq.max(1).values
+            u = (1 - nbeta) * nq.gather(1, w).squeeze(1) + nbeta * (switch - agent.deliberation_cost)
             target = q_target(torch.from_numpy(cols["reward"]), torch.from_numpy(~cols["terminal"]), u, self.gamma)
         q = agent.q_values(obs).gather(1, choice.view(-1, 1)).squeeze(1)
         return ((q - target) ** 2).mean()
@@ -182,12 +194,15 @@ class OptionCriticLearner(_OffPolicyLearner):
 
 def option_critic_losses(agent: OptionCriticAgent, obs, action: torch.Tensor, reward: torch.Tensor,
                          choice: torch.Tensor, prev: torch.Tensor, nxt: torch.Tensor, terminal: torch.Tensor,
-                         gamma: float, xi: float, head: CategoricalStop) -> dict[str, torch.Tensor]:
+                         gamma: float, xi: float, head: CategoricalStop,
+                         deliberation_cost: float = 0.0) -> dict[str, torch.Tensor]:
     """Summed ``actor`` (intra-option policy gradient), ``entropy`` and ``termination`` losses of a batch.
 
     Rows are consecutive transitions; ``nxt[t]`` is the row of s_{t+1} (any row where
     ``terminal``). The critic values (Q_Omega) are constants here; only the options'
-    policies and terminations get gradients.
+    policies and terminations get gradients. The termination advantage's V is
+    ``agent.switch_value`` (``--oc-baseline``); ``deliberation_cost`` eta is paid on the
+    switch term of U and added to the termination advantage.
     """
     k = agent.num_options
     with torch.no_grad():
@@ -198,7 +213,7 @@ def option_critic_losses(agent: OptionCriticAgent, obs, action: torch.Tensor, re
     w = choice.clamp(max=k - 1).view(-1, 1)
     with torch.no_grad():
         nbeta = beta.detach()[nxt].gather(1, w).squeeze(1)
-        u = (1 - nbeta) * q[nxt].gather(1, w).squeeze(1) + nbeta * v[nxt]
+        u = (1 - nbeta) * q[nxt].gather(1, w).squeeze(1) + nbeta * (v[nxt] - deliberation_cost)
         q_u = q_target(reward, ~terminal, u, gamma)
         advantage = q_u - q.gather(1, w).squeeze(1)
     logp, entropy = head.log_prob_entropy(agent.option_logits(obs, w.view(-1)), action)
@@ -208,7 +223,7 @@ def option_critic_losses(agent: OptionCriticAgent, obs, action: torch.Tensor, re
     carried = prev >= 0
     p = prev.clamp(min=0).view(-1, 1)
     with torch.no_grad():
-        term_adv = q.gather(1, p).squeeze(1) - v + xi
+        term_adv = q.gather(1, p).squeeze(1) - agent.switch_value(q) + xi + deliberation_cost
     termination = torch.where(carried, beta.gather(1, p).squeeze(1) * term_adv, zero).sum()
     return {"actor": actor, "entropy": entropy, "termination": termination}
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -95,7 +96,11 @@ def main() -> None:
                    default=["exact", "fused", "fused+fused-learner", "fused+overlap", "fused+fused-learner+overlap"],
                    help="FORWARD[+fused-learner][+overlap]: a --sampler-forward path, optionally with "
                         "--learner fused and --overlap true")
+    p.add_argument("--switch-interval", type=float, default=None,
+                   help="sys.setswitchinterval for the whole benchmark (seconds; default: Python's)")
     args = p.parse_args()
+    if args.switch_interval is not None:
+        sys.setswitchinterval(args.switch_interval)
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}, {args.world} {args.agent}, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S')}")
     tmp = Path(tempfile.mkdtemp())

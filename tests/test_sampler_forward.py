@@ -159,6 +159,25 @@ def test_overlap_is_deterministic_one_update_stale_and_resumes_exactly(toy, tmp_
         assert torch.equal(p, q)
 
 
+def test_the_overlap_sampler_thread_runs_numba_on_the_configured_threads(toy, tmp_path):
+    import threading
+
+    import numba
+
+    t = Trainer(toy(overlap=True, threads=1, updates_per_round=4, episodes=10**6), tmp_path / "r")
+    seen = []
+    sample = t.sampler.sample
+
+    def recording(*args, **kwargs):
+        seen.append((threading.current_thread().name, numba.get_num_threads()))
+        return sample(*args, **kwargs)
+
+    t.sampler.sample = recording
+    t._round(None)
+    others = [n for name, n in seen if name.startswith("sampler")]
+    assert others and set(others) == {1}  # numba's count is per thread: left alone it is the core count
+
+
 def test_overlap_stops_at_the_episode_budget_without_a_pending_batch(toy, tmp_path):
     t = Trainer(toy(episodes=250, overlap=True, updates_per_round=50), tmp_path / "r")
     t.train()

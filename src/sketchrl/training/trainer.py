@@ -376,7 +376,10 @@ class Trainer:
         more = stats.updates + 1 < cfg.updates_per_round and self.episodes + batch.num_episodes < cfg.episodes
         if more:
             if self._pool is None:
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix="sampler")
+                # numba's thread count is per calling thread: the sampler thread gets the run's own
+                # (left at the core count, its parallel env kernels fought the learner for the cores)
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="sampler", initializer=pin_threads,
+                                                initargs=(cfg.threads,))
             pending = self._pending = self._pool.submit(self.sampler.sample, self.agent, cfg.batch_transitions)
 
             def wait() -> None:

@@ -177,7 +177,7 @@ def test_report_uses_the_last_full_round_says_budgets_coverage_spread_and_titles
     assert titles and "agents compared" not in titles[0] and "Modular agent (a)" in titles[0]
     b = _run(tmp_path, "b", 1, [0.4, 0.6], [500, 1000], [50_000, 100_000], tasks=["make plank"])
     md2 = build_report(runs.load_runs([a, b]), tmp_path / "report2").markdown
-    assert "Spread over seeds" in md2 and "| 2 | 0, 1 |" in md2 and "| 0.700 | 0.600 | 0.800 |" in md2
+    assert "Spread over seeds" in md2 and "| 2 | 0, 1 |" in md2 and "| 0.700 | 0.141 | 0.600 | 0.800 |" in md2  # mean, sd, min, max
     assert "agents compared" in titles[-1]
 
 

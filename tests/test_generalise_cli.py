@@ -82,6 +82,11 @@ def test_adapt_independent_learns_from_scratch_and_joint_is_refused(held_out_run
     last = rows[-1]["task_reward"]
     expected = sum(last[t] or 0.0 for t in ("make bed", "make axe")) / 2
     assert adaptation_reward(load_run(run)) == expected
+    capsys.readouterr()
+    assert main(["adapt", str(run), "--evaluate", "20"]) == 0  # the from-scratch run evaluated like `sketchrl eval`
+    written = json.loads((run / ad.ADAPT_DIR / "eval.json").read_text())
+    assert set(written["tasks"]) == {"make bed", "make axe"} and written["episodes"] == 20
+    assert "make bed" in capsys.readouterr().out
     assert main(["adapt", str(held_out_runs["joint"]), *ADAPT_SMALL]) == 2
     assert "no adaptation" in capsys.readouterr().err
 

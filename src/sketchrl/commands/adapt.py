@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the adaptation folder from its checkpoint "
                         "(only --episodes, --threads, --progress may change)")
     parser.add_argument("--evaluate", type=int, metavar="N", default=None,
-                        help="instead of training: run the adaptation folder's controller greedily (no learning) "
+                        help="instead of training: run the adaptation folder's controller greedily (no learning; a from-scratch run: its policies, sampled) "
                              "for N episodes per task, write its eval.json")
     parser.add_argument("--seed", type=int, default=0, help="seed of the adaptation's random streams (default: 0)")
     parser.add_argument("--num-envs", type=int, default=100, help="environment copies stepped together (default: 100)")
@@ -57,6 +57,16 @@ def run(args: argparse.Namespace) -> int:
         tasks = args.tasks or source.hold_out
         if not tasks and not args.resume:
             raise ValueError(f"{args.run}: the run held no task out and --tasks was not given")
+        if source.agent in ad.FROM_SCRATCH and args.evaluate is not None:
+            from sketchrl.training.evaluate import evaluate, format_table, load_run
+            loaded = load_run(out)  # the from-scratch run is a training run folder
+            learnt = loaded.config.tasks or list(tasks)
+            result = evaluate(loaded, learnt, args.evaluate)
+            print(f"{out}: {source.agent} agent learnt from scratch, {int(loaded.state['counters']['episodes'])} "
+                  f"episodes; {args.evaluate} sampled episodes per task")
+            print(format_table(result))
+            print(f"wrote {runs.write_eval(out, result, out=out / 'eval.json')}")
+            return 0
         if source.agent in ad.FROM_SCRATCH:
             if args.resume:
                 overrides = {k: v for k, v in (("episodes", args.episodes), ("threads", args.threads),

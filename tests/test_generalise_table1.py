@@ -41,3 +41,25 @@ def test_table1_means_over_seeds_with_the_papers_numbers(tmp_path):
     assert reference.TABLE1["independent"]["zeroshot"] is None
     md = build_report(runs, tmp_path / "report").markdown
     assert "## Table 1" in md and text in md
+
+
+def test_table1_prefers_a_baseline_run_as_the_authors_ran_it(tmp_path):
+    authors = dict(sampler="episodes", num_envs=100, forced_stop="authors", advance_weights="uniform")
+    ours = write_run(tmp_path, "joint", "craft", "joint", {"make plank": 0.2})
+    theirs = write_run(tmp_path, "joint-authors", "craft", "joint", {"make plank": 0.5}, **authors)
+    held = write_run(tmp_path, "joint-authors-held", "craft", "joint", TASKS, hold_out=["make bed", "make axe"],
+                     **authors)
+    (held / "zeroshot.json").write_text(json.dumps({
+        "tasks": {"make bed": {"success": 0.0, "reward": 0.0, "episodes": 10},
+                  "make axe": {"success": 0.02, "reward": 0.02, "episodes": 10}},
+        "mean_reward": 0.01, "hold_out": ["make bed", "make axe"]}))
+    other = write_run(tmp_path, "joint-other", "craft", "joint", {"make plank": 0.9}, sampler="episodes")
+    runs = load_runs([ours, theirs, held, other])
+    full, held_runs, settings = tables.table1_runs(runs, "joint")
+    assert [r.name for r in full] == ["joint-authors"] and [r.name for r in held_runs] == ["joint-authors-held"]
+    assert settings == "authors'"
+    cells = tables.table1_cells(runs)
+    assert cells["joint"]["multitask"] == (0.5, 1) and abs(cells["joint"]["zeroshot"][0] - 0.01) < 1e-9
+    assert "| Joint, authors' settings | 0.500 (1 seed) |" in tables.table1(runs)
+    # without an authors'-settings run the paper-settings one counts; a partial match counts as neither
+    assert tables.table1_runs(load_runs([ours, other]), "joint")[0][0].name == "joint"

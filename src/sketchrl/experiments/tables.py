@@ -249,18 +249,43 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(sum(values) / len(values)) if values else None
 
 
+def _authors_settings(run: Run) -> bool:
+    """True if the run deviates from the defaults exactly by its agent's authors' settings (and ``--hold-out``)."""
+    from sketchrl.experiments.presets import AUTHORS_SETTINGS
+    theirs = AUTHORS_SETTINGS.get(run.agent)
+    dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
+    return bool(theirs) and set(dev) == set(theirs) and all(str(dev[k]) == theirs[k] for k in theirs)
+
+
+def table1_runs(runs: Sequence[Run], agent: str) -> tuple[list[Run], list[Run], str]:
+    """``(multitask runs, held-out runs, settings)`` of ``agent`` for Table 1.
+
+    A baseline run as the authors ran it (``experiments.presets.AUTHORS_SETTINGS``)
+    is preferred where one exists (the baseline at its authors' strength, the
+    one their numbers come from); otherwise runs with the paper's settings;
+    held-out runs may add ``--hold-out``.
+    """
+    mine = [r for r in runs if r.world == "craft" and r.agent == agent]
+    authors = [r for r in mine if _authors_settings(r)]
+    paper = [r for r in mine if not set(r.deviations()) - {"hold_out"}]
+    chosen, settings = (authors, "authors'") if authors else (paper, "paper")
+    full = [r for r in chosen if not r.config.get("hold_out")]
+    held = [r for r in chosen if r.config.get("hold_out")]
+    return full, held, settings
+
+
 def table1_cells(runs: Sequence[Run]) -> dict[str, dict[str, tuple[float | None, int]]]:
     """agent -> column -> (our mean over runs, number of runs) for the craft runs given.
 
-    multitask: the final mean reward of craft runs with the paper's settings
-    (nothing held out); zeroshot / adaptation: runs trained with ``--hold-out``
-    that have a ``zeroshot.json`` / an ``adapt`` folder.
+    multitask: the final mean reward of craft runs (nothing held out);
+    zeroshot / adaptation: runs trained with ``--hold-out`` that have a
+    ``zeroshot.json`` / an ``adapt`` folder; the runs per agent as
+    :func:`table1_runs` picks them.
     """
     cells: dict[str, dict[str, tuple[float | None, int]]] = {}
     for agent in reference.TABLE1:
-        mine = [r for r in runs if r.world == "craft" and r.agent == agent]
-        full = [r.final_mean_reward for r in mine if not r.deviations()]
-        held = [r for r in mine if r.config.get("hold_out") and set(r.deviations()) <= {"hold_out"}]
+        full_runs, held, _ = table1_runs(runs, agent)
+        full = [r.final_mean_reward for r in full_runs]
         zero = [v for v in (zeroshot_reward(r) for r in held) if v is not None]
         adapt = [v for v in (adaptation_reward(r) for r in held) if v is not None]
         cells[agent] = {"multitask": (_mean(full), len(full)), "zeroshot": (_mean(zero), len(zero)),
@@ -277,7 +302,8 @@ def table1(runs: Sequence[Run]) -> str:
         header += [f"{names[col]} (ours)", f"{names[col]} (paper)"]
     rows = []
     for agent, paper in reference.TABLE1.items():
-        row = [reference.label(agent)]
+        settings = table1_runs(runs, agent)[2]
+        row = [reference.label(agent) + (f", {settings} settings" if settings != "paper" else "")]
         for col in reference.TABLE1_COLUMNS:
             value, n = cells[agent][col]
             row += [f"{fmt(value)} ({n} seed{'s' if n != 1 else ''})" if n else "–",

@@ -46,13 +46,14 @@ def test_robust_fills_its_fields_and_an_explicit_flag_overrides_one():
     assert cfg.lr == TrainConfig().lr  # fields the preset does not name keep the defaults
 
 
-def test_fast_turns_on_the_fused_kernels_and_overlap_and_a_flag_turns_one_off():
+def test_fast_turns_on_the_fused_kernels_keeps_the_synchronous_update_and_a_flag_overrides():
     cfg = parse("--preset", "fast")
-    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.preset) == ("fused", "fused", True, "fast")
-    cfg = parse("--preset", "fast", "--overlap", "false")
-    assert (cfg.sampler_forward, cfg.learner, cfg.overlap) == ("fused", "fused", False)
-    assert {k: v for k, v in cfg.to_dict().items() if k not in SETTINGS_PRESETS["fast"] and k != "preset"} == \
-        {k: v for k, v in TrainConfig().to_dict().items() if k not in SETTINGS_PRESETS["fast"] and k != "preset"}
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.preset) == ("fused", "fused", False, "fast")
+    cfg = parse("--preset", "fast", "--learner", "torch", "--overlap", "true")
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap) == ("fused", "torch", True)
+    given = set(SETTINGS_PRESETS["fast"]) | {"preset", "overlap"}
+    assert {k: v for k, v in cfg.to_dict().items() if k not in given} == \
+        {k: v for k, v in TrainConfig().to_dict().items() if k not in given}
 
 
 def test_unknown_presets_are_refused_by_name():

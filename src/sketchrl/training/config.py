@@ -43,13 +43,12 @@ PROGRESS_MODES = ("auto", "bar", "lines", "off")
 #: fields; flags given beside it override them; the run's config.json records the resulting
 #: values and the preset's name. ``paper`` is the defaults; ``robust`` adds a patience cap with a
 #: floor to the curriculum's advance rule and restarts a run whose first round collapses
-#: (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's method with
-#: the fused kernels and samples the next batch while the learner updates (one update stale;
-#: docs/experiments.md, "Faster runs").
+#: (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's synchronous
+#: update with the fused kernels (equal to float32 rounding; docs/experiments.md, "Faster runs").
 SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3},
-    "fast": {"sampler_forward": "fused", "learner": "fused", "overlap": True},
+    "fast": {"sampler_forward": "fused", "learner": "fused"},
 }
 
 #: settings a config.json written before they existed ran with (its run resumes unchanged)

@@ -7,45 +7,29 @@ import numpy as np
 import pytest
 import torch
 
-from sketchrl.agents.base import SpecInfo
-from sketchrl.agents.config import CRITIC_KINDS, AgentConfig
+from sketchrl.agents.config import CRITIC_KINDS
 from sketchrl.agents.joint import JointAgent
 from sketchrl.agents.modular import ModularAgent
 from sketchrl.agents.policy import CategoricalStop, GaussianStop
-from sketchrl.env import make_sketch_env
 from sketchrl.training import runs
 from sketchrl.training.learner import Learner, actor_critic_losses
-from sketchrl.training.observations import ObsBuffer
-from sketchrl.training.trainer import Trainer, resume
-from test_sampler_forward import stable, toy  # noqa: F401  (the corridor fixture)
+from sketchrl.training.trainer import Trainer
+from test_sampler_forward import assert_resume_equals_uninterrupted, observed, stable, toy  # noqa: F401  (toy: the corridor fixture)
 
 
 def craft_batch(critic: str, seed: int = 0, n: int = 64, steps: int = 6, world: str = "craft",
                 agent_cls: type = ModularAgent):
     """An agent with perturbed weights and critic, and a batch of real observations (sparse where the world has them)."""
-    env = make_sketch_env(world, n)
     sparse = world == "craft"
-    agent = agent_cls(SpecInfo.from_env(env), AgentConfig(seed=seed, critic=critic))
-    gen = torch.Generator().manual_seed(seed + 1)
-    with torch.no_grad():
-        for p in agent.parameters():
-            p.add_(torch.randn(p.shape, generator=gen) * 0.05)
-    buf = ObsBuffer(env, steps, sparse=sparse)
-    env.reset(seed=np.arange(n) + 100 * seed)
+    agent, buf = observed(world, agent_cls, n, steps, seed, sparse=sparse, critic=critic)
     rng = np.random.default_rng(seed)
-    for slot in range(steps):
-        buf.write(env, slot)
-        res = env.step(rng.integers(0, env.num_actions - 1, n))
-        done = res.terminated | res.truncated
-        if done.any():
-            env.restart(done)
     parts = [buf.view(slot) for slot in range(steps)]
     obs = parts[0]
     keys = ("active_indices", "active_values", "active_counts") if sparse else ("features",)
     for key in ("task", "symbol", *keys):
         setattr(obs, key, torch.cat([getattr(p, key) for p in parts]))
     rows = len(obs)
-    action = torch.from_numpy(rng.integers(0, env.num_actions, rows))
+    action = torch.from_numpy(rng.integers(0, agent.info.num_actions, rows))
     returns = torch.from_numpy(rng.uniform(-0.5, 1.0, rows).astype(np.float32))
     mask = torch.from_numpy(rng.random(rows) > 0.2)
     return agent, obs, action, returns, mask
@@ -116,14 +100,7 @@ def test_fused_learner_runs_are_deterministic_and_resume_exactly(toy, tmp_path, 
     again.train()
     rows = runs.read_metrics(tmp_path / "full")
     assert stable(runs.read_metrics(tmp_path / "again")) == stable(rows)
-    part = Trainer(toy(**kw), tmp_path / "part")
-    part._round(None)
-    part._round(None)
-    part.logger.close()
-    resumed = resume(tmp_path / "part")
-    assert stable(runs.read_metrics(tmp_path / "part")) == stable(rows)
-    for p, q in zip(full.agent.parameters(), resumed.agent.parameters(), strict=True):
-        assert torch.equal(p, q)
+    assert_resume_equals_uninterrupted(toy(**kw), tmp_path / "part", full, rows)
     # the same run under autograd: the same first update to float32 rounding, then its own trajectory
     ref = Trainer(toy(lr=0.01, rmsprop_initial=0.0, agent=agent), tmp_path / "ref")
     ref._round(None)

@@ -27,15 +27,15 @@ def stable(rows):
     return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
 
 
-def observed(world: str, agent_cls, n: int = 96, steps: int = 12, seed: int = 0):
+def observed(world: str, agent_cls, n: int = 96, steps: int = 12, seed: int = 0, sparse: bool = True, **config):
     """An agent with perturbed weights (a non-uniform policy) and ``steps`` slots of real observations."""
     env = make_sketch_env(world, n)
-    agent = agent_cls(SpecInfo.from_env(env), AgentConfig(seed=seed))
+    agent = agent_cls(SpecInfo.from_env(env), AgentConfig(seed=seed, **config))
     gen = torch.Generator().manual_seed(seed + 1)
     with torch.no_grad():
         for p in agent.parameters():
             p.add_(torch.randn(p.shape, generator=gen) * 0.05)
-    buf = ObsBuffer(env, steps, sparse=True)
+    buf = ObsBuffer(env, steps, sparse=sparse)
     env.reset(seed=np.arange(n) + 100 * seed)
     rng = np.random.default_rng(seed)
     for slot in range(steps):
@@ -135,6 +135,18 @@ def test_exact_and_torch_forwards_give_identical_runs(toy, tmp_path, agent):
         assert torch.equal(p, q)
 
 
+def assert_resume_equals_uninterrupted(config, run_dir, full, rows) -> None:
+    """Two rounds, a stop, ``resume``: the same metrics rows and final weights as the uninterrupted ``full``."""
+    part = Trainer(config, run_dir)
+    part._round(None)
+    part._round(None)
+    part.logger.close()
+    resumed = resume(run_dir)
+    assert stable(runs.read_metrics(run_dir)) == stable(rows)
+    for p, q in zip(full.agent.parameters(), resumed.agent.parameters(), strict=True):
+        assert torch.equal(p, q)
+
+
 def test_overlap_is_deterministic_one_update_stale_and_resumes_exactly(toy, tmp_path):
     # large steps from the start, so one update's staleness changes the draws
     kw = dict(sampler_forward="fused", overlap=True, lr=0.01, rmsprop_initial=0.0)
@@ -149,14 +161,7 @@ def test_overlap_is_deterministic_one_update_stale_and_resumes_exactly(toy, tmp_
     sync = Trainer(toy(**{**kw, "overlap": False}), tmp_path / "sync")
     sync.train()
     assert stable(runs.read_metrics(tmp_path / "sync")) != stable(rows)
-    part = Trainer(toy(**kw), tmp_path / "part")
-    part._round(None)
-    part._round(None)
-    part.logger.close()
-    resumed = resume(tmp_path / "part")
-    assert stable(runs.read_metrics(tmp_path / "part")) == stable(rows)
-    for p, q in zip(full.agent.parameters(), resumed.agent.parameters(), strict=True):
-        assert torch.equal(p, q)
+    assert_resume_equals_uninterrupted(toy(**kw), tmp_path / "part", full, rows)
 
 
 def test_the_overlap_sampler_thread_runs_numba_on_the_configured_threads(toy, tmp_path):

@@ -60,6 +60,18 @@ def _dot(x, w, r):
     return ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))
 
 
+@nb.njit(cache=True, inline="always")
+def _log_sum_exp(z, width):
+    """``log sum_j<width exp(z[j])``, shifted by the maximum."""
+    top = z[0]
+    for j in range(1, width):
+        top = max(top, z[j])
+    total = 0.0
+    for j in range(width):
+        total += np.exp(z[j] - top)
+    return np.log(total) + top
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, returns, mask,
                w1, b1, w2t, b2, cw, cb, feature_size, critic_size, per_task, linear, moves,
@@ -108,25 +120,13 @@ def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, ret
         if not mask[b]:
             continue
         # log-softmax over all actions (the policy) and over the entropy's actions
-        top = z[0]
-        for j in range(1, num_actions):
-            top = max(top, z[j])
-        total = 0.0
-        for j in range(num_actions):
-            total += np.exp(z[j] - top)
-        log_total = np.log(total) + top
+        log_total = _log_sum_exp(z, num_actions)
         for j in range(num_actions):
             logp[j] = z[j] - log_total
         a = action[b]
         adv = err
         actor_sum += -adv * logp[a]
-        etop = z[0]
-        for j in range(1, entropy_width):
-            etop = max(etop, z[j])
-        etotal = 0.0
-        for j in range(entropy_width):
-            etotal += np.exp(z[j] - etop)
-        elog_total = np.log(etotal) + etop
+        elog_total = _log_sum_exp(z, entropy_width)
         ent = 0.0
         for j in range(entropy_width):
             lq = z[j] - elog_total

@@ -14,7 +14,8 @@ from sketchrl.agents.policy import CategoricalStop, GaussianStop
 from sketchrl.training import runs
 from sketchrl.training.learner import Learner, actor_critic_losses
 from sketchrl.training.trainer import Trainer
-from test_sampler_forward import assert_resume_equals_uninterrupted, observed, stable, toy  # noqa: F401  (toy: the corridor fixture)
+from test_sampler_forward import assert_resume_equals_uninterrupted, observed, toy  # noqa: F401  (toy: the corridor fixture)
+from training_toy import stable
 
 
 def craft_batch(critic: str, seed: int = 0, n: int = 64, steps: int = 6, world: str = "craft",

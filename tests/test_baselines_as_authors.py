@@ -16,27 +16,12 @@ from sketchrl.training.curriculum import Curriculum
 from sketchrl.training.episode_sampler import EpisodeSampler
 from sketchrl.training.sampler import LockstepSampler
 from sketchrl.training.trainer import Trainer, build_agent_for, build_env, resume
-from training_toy import register
-
-VOLATILE = ("wall_seconds", "episodes_per_second", "timing")
+from training_toy import stable, toy_configs
 
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    world_file = register(monkeypatch, tmp_path)
-
-    def config(**kw):
-        base = dict(world="corridor", world_file=str(world_file), episodes=600, num_envs=16,
-                    batch_transitions=200, updates_per_round=5, hidden=16, progress=False,
-                    tensorboard=False, seed=3)
-        base.update(kw)
-        return TrainConfig(**base)
-
-    return config
-
-
-def stable(rows):
-    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+    return toy_configs(monkeypatch, tmp_path)
 
 
 def walk_left(env, steps):

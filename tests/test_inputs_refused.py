@@ -26,21 +26,12 @@ from sketchrl.training.config import TrainConfig
 from sketchrl.training.learner import Learner, NonFiniteError
 from sketchrl.training.runs import CheckpointError, RunFolderError, load_checkpoint
 from sketchrl.training.trainer import Trainer, resume
-from training_toy import register
+from training_toy import toy_configs
 
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    world_file = register(monkeypatch, tmp_path)
-
-    def config(**kw):
-        base = dict(world="corridor", world_file=str(world_file), episodes=200, num_envs=16,
-                    batch_transitions=200, updates_per_round=5, hidden=16, progress=False,
-                    tensorboard=False, seed=3)
-        base.update(kw)
-        return TrainConfig(**base)
-
-    return config
+    return toy_configs(monkeypatch, tmp_path, episodes=200)
 
 
 # --- item 9: non-finite numbers ------------------------------------------------------------

@@ -10,25 +10,13 @@ import pytest
 import torch
 
 from sketchrl.training import runs
-from sketchrl.training.config import TrainConfig
 from sketchrl.training.trainer import RoundStats, Trainer, _seed_int, build_agent_for, resume
-from training_toy import register
-
-VOLATILE = ("wall_seconds", "episodes_per_second", "timing")
+from training_toy import stable, toy_configs
 
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    world_file = register(monkeypatch, tmp_path)
-
-    def config(**kw):
-        base = dict(world="corridor", world_file=str(world_file), episodes=600, num_envs=16,
-                    batch_transitions=200, updates_per_round=5, hidden=16, progress=False,
-                    tensorboard=False, seed=3, curriculum="none")
-        base.update(kw)
-        return TrainConfig(**base)
-
-    return config
+    return toy_configs(monkeypatch, tmp_path, curriculum="none")
 
 
 def stats_with(rewards: list[float]) -> RoundStats:
@@ -77,9 +65,8 @@ def test_a_healthy_first_round_trains_exactly_as_without_the_option(toy, tmp_pat
     a.train()
     b = Trainer(toy(), tmp_path / "b")
     b.train()
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]  # noqa: E731
-    rows = strip(runs.read_metrics(tmp_path / "a"))
-    assert rows == strip(runs.read_metrics(tmp_path / "b")) and all("restart" not in r for r in rows)
+    rows = stable(runs.read_metrics(tmp_path / "a"))
+    assert rows == stable(runs.read_metrics(tmp_path / "b")) and all("restart" not in r for r in rows)
 
 
 def test_resume_after_a_restart_equals_the_uninterrupted_run(toy, tmp_path):
@@ -92,8 +79,7 @@ def test_resume_after_a_restart_equals_the_uninterrupted_run(toy, tmp_path):
     part.logger.close()
     resumed = resume(tmp_path / "part")
     assert resumed.restarts == 1
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]  # noqa: E731
-    assert strip(runs.read_metrics(tmp_path / "part")) == strip(runs.read_metrics(tmp_path / "full"))
+    assert stable(runs.read_metrics(tmp_path / "part")) == stable(runs.read_metrics(tmp_path / "full"))
     for p, q in zip(full.agent.parameters(), resumed.agent.parameters(), strict=True):
         assert torch.equal(p, q)
 
@@ -117,7 +103,6 @@ def test_resume_with_advance_patience_equals_the_uninterrupted_run(toy, tmp_path
     part._round(None)  # one round at l_max 1: the count (1) is only in the checkpoint
     part.logger.close()
     resume(tmp_path / "part")
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]  # noqa: E731
-    rows = strip(runs.read_metrics(tmp_path / "full"))
-    assert strip(runs.read_metrics(tmp_path / "part")) == rows
+    rows = stable(runs.read_metrics(tmp_path / "full"))
+    assert stable(runs.read_metrics(tmp_path / "part")) == rows
     assert [r["l_max"] for r in rows[:3]] == [1, 1, 2]

@@ -15,16 +15,9 @@ from sketchrl.agents.policy import sample_categorical
 from sketchrl.agents.sampler_forward import fused_dense, fused_sparse
 from sketchrl.env import make_sketch_env
 from sketchrl.training import runs
-from sketchrl.training.config import TrainConfig
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.trainer import Trainer, resume
-from training_toy import register
-
-VOLATILE = ("wall_seconds", "episodes_per_second", "timing")
-
-
-def stable(rows):
-    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+from training_toy import stable, toy_configs
 
 
 def observed(world: str, agent_cls, n: int = 96, steps: int = 12, seed: int = 0, sparse: bool = True, **config):
@@ -112,16 +105,7 @@ def test_fused_path_probabilities_within_1e5_and_the_same_draws(world, agent_cls
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    world_file = register(monkeypatch, tmp_path)
-
-    def config(**kw):
-        base = dict(world="corridor", world_file=str(world_file), episodes=900, num_envs=16,
-                    batch_transitions=200, updates_per_round=5, hidden=16, progress=False,
-                    tensorboard=False, seed=3)
-        base.update(kw)
-        return TrainConfig(**base)
-
-    return config
+    return toy_configs(monkeypatch, tmp_path, episodes=900)
 
 
 @pytest.mark.parametrize("agent", ["modular", "joint"])

@@ -13,27 +13,12 @@ from sketchrl.training.config import TrainConfig
 from sketchrl.training.runs import CheckpointError, load_checkpoint
 from sketchrl.training.sampler import LockstepSampler
 from sketchrl.training.trainer import Trainer, build_agent_for, build_env, resume
-from training_toy import register
-
-VOLATILE = ("wall_seconds", "episodes_per_second", "timing")
+from training_toy import stable, toy_configs
 
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    world_file = register(monkeypatch, tmp_path)
-
-    def config(**kw):
-        base = dict(world="corridor", world_file=str(world_file), episodes=600, num_envs=16,
-                    batch_transitions=200, updates_per_round=5, hidden=16, progress=False,
-                    tensorboard=False, seed=3)
-        base.update(kw)
-        return TrainConfig(**base)
-
-    return config
-
-
-def stable(rows):
-    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+    return toy_configs(monkeypatch, tmp_path)
 
 
 def test_metrics_rows_have_the_documented_keys_and_counts(toy, tmp_path):

@@ -61,6 +61,14 @@ class GaussianSymbolPolicies(nn.Module):
         return torch.cat([out[:, :a], log_std, out[:, a:]], dim=1)
 
 
+def control_count(info: SpecInfo, num_controls: int | None = None) -> int:
+    """The torques a continuous agent outputs: ``num_controls``, else the world's actions less STOP (>= 1)."""
+    a = num_controls if num_controls is not None else info.num_actions - 1
+    if a < 1:
+        raise ValueError(f"a continuous agent needs at least one control, got {a}")
+    return a
+
+
 class GaussianModularAgent(Agent):
     """Gaussian + STOP subpolicies keyed by sketch symbol, critics keyed by task."""
 
@@ -69,10 +77,7 @@ class GaussianModularAgent(Agent):
 
     def __init__(self, info: SpecInfo, config: AgentConfig, num_controls: int | None = None):
         super().__init__(info, config)
-        a = num_controls if num_controls is not None else info.num_actions - 1
-        if a < 1:
-            raise ValueError(f"a continuous agent needs at least one control, got {a}")
-        self.num_controls = a
+        self.num_controls = a = control_count(info, num_controls)
         self.policy_output = GaussianStop(a)
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policies = GaussianSymbolPolicies(info.num_symbols, info.feature_size, config.hidden,

@@ -18,7 +18,7 @@ import torch
 
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
-from sketchrl.agents.continuous import GaussianSymbolPolicies
+from sketchrl.agents.continuous import GaussianSymbolPolicies, control_count
 from sketchrl.agents.critic import Critic
 from sketchrl.agents.joint import sketch_onehot
 from sketchrl.agents.policy import GaussianStop
@@ -32,10 +32,7 @@ class GaussianJointAgent(Agent):
 
     def __init__(self, info: SpecInfo, config: AgentConfig, num_controls: int | None = None):
         super().__init__(info, config)
-        a = num_controls if num_controls is not None else info.num_actions - 1
-        if a < 1:
-            raise ValueError(f"a continuous agent needs at least one control, got {a}")
-        self.num_controls = a
+        self.num_controls = a = control_count(info, num_controls)
         self.policy_output = GaussianStop(a)
         code = torch.from_numpy(sketch_onehot(info.sketch_table, info.num_symbols))
         self.register_buffer("sketch_code", code, persistent=False)

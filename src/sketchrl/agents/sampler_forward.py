@@ -46,6 +46,20 @@ from sketchrl.agents.sparse import _sparse_row
 # --- kernels shared by both paths ----------------------------------------------------
 
 
+@nb.njit(cache=True, inline="always")
+def _bias_relu(row, bias_row, extra, extra_key, b):
+    """``row = relu(row [+ extra[extra_key[b]]] + bias_row)`` in place (no extra when ``extra`` has no rows)."""
+    if extra.shape[0] > 0:
+        e = extra[extra_key[b]]
+        for h in range(row.shape[0]):
+            x = (row[h] + e[h]) + bias_row[h]
+            row[h] = x if x > 0.0 else np.float32(0.0)
+    else:
+        for h in range(row.shape[0]):
+            x = row[h] + bias_row[h]
+            row[h] = x if x > 0.0 else np.float32(0.0)
+
+
 @nb.njit(cache=True, nogil=True)
 def hidden_sparse(indices, values, counts, offset_key, feature_size, weight, bias, bias_key,
                   extra, extra_key, out):
@@ -55,20 +69,10 @@ def hidden_sparse(indices, values, counts, offset_key, feature_size, weight, bia
     ``extra`` (rows, H) is added before the bias when it has rows (the joint
     agent's sketch term), as torch's ``pre + sketch + b1`` does.
     """
-    use_extra = extra.shape[0] > 0
     for b in np.argsort(offset_key, kind="mergesort"):  # rows of one weight block together (cache)
         row = out[b]
         _sparse_row(indices, values, b, counts[b], offset_key[b] * feature_size, weight, row)
-        bias_row = bias[bias_key[b]]
-        if use_extra:
-            e = extra[extra_key[b]]
-            for h in range(row.shape[0]):
-                x = (row[h] + e[h]) + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
-        else:
-            for h in range(row.shape[0]):
-                x = row[h] + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
+        _bias_relu(row, bias[bias_key[b]], extra, extra_key, b)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -160,19 +164,9 @@ def fused_sparse(indices, values, counts, offset_key, feature_size, w1, b1, bias
     hidden = w1.shape[1]
     row = np.empty(hidden, np.float32)
     logit = np.empty(b2.shape[1], np.float64)
-    use_extra = extra.shape[0] > 0
     for b in np.argsort(offset_key, kind="mergesort"):  # rows of one weight block together (cache)
         _sparse_row(indices, values, b, counts[b], offset_key[b] * feature_size, w1, row)
-        bias_row = b1[bias_key[b]]
-        if use_extra:
-            e = extra[extra_key[b]]
-            for h in range(hidden):
-                x = (row[h] + e[h]) + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
-        else:
-            for h in range(hidden):
-                x = row[h] + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
+        _bias_relu(row, b1[bias_key[b]], extra, extra_key, b)
         s = symbol[b]
         _own_logits(row, w2t, s, b2, logit)
         out[b] = _softmax_draw(logit, u[b], probs_out, b)
@@ -186,7 +180,6 @@ def fused_dense(features, offset_key, w1, b1, bias_key, extra, extra_key, w2t, b
     hidden = w1.shape[1]
     row = np.empty(hidden, np.float32)
     logit = np.empty(b2.shape[1], np.float64)
-    use_extra = extra.shape[0] > 0
     for b in range(features.shape[0]):
         for h in range(hidden):
             row[h] = 0.0
@@ -196,16 +189,7 @@ def fused_dense(features, offset_key, w1, b1, bias_key, extra, extra_key, w2t, b
             if v != 0.0:
                 for h in range(hidden):
                     row[h] += v * w1[base_f + f, h]
-        bias_row = b1[bias_key[b]]
-        if use_extra:
-            e = extra[extra_key[b]]
-            for h in range(hidden):
-                x = (row[h] + e[h]) + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
-        else:
-            for h in range(hidden):
-                x = row[h] + bias_row[h]
-                row[h] = x if x > 0.0 else np.float32(0.0)
+        _bias_relu(row, b1[bias_key[b]], extra, extra_key, b)
         _own_logits(row, w2t, symbol[b], b2, logit)
         out[b] = _softmax_draw(logit, u[b], probs_out, b)
 

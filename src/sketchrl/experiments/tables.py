@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -177,10 +178,7 @@ def ablation_table(runs: Sequence[Run], field: str) -> str:
 
 def _sd(values: Sequence[float]) -> float:
     """Sample standard deviation (NaN for fewer than two values)."""
-    if len(values) < 2:
-        return math.nan
-    mean = sum(values) / len(values)
-    return math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+    return statistics.stdev(values) if len(values) > 1 else math.nan
 
 
 def seed_spread_table(groups: Mapping[str, Sequence[Run]], label: str = "settings",

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -133,7 +134,8 @@ class Learner:
             return self._ppo(batch)
         return self._ac_fused(batch) if self.fused else self._ac(batch)
 
-    def _total(self, actor: torch.Tensor, critic: torch.Tensor, entropy: torch.Tensor) -> torch.Tensor:
+    def _total(self, actor: Any, critic: Any, entropy: Any) -> Any:
+        """``actor - entropy_coef * entropy + critic_coef * critic`` (tensors or floats)."""
         cfg = self.config
         return actor - cfg.entropy_coef * entropy + cfg.critic_coef * critic
 
@@ -191,7 +193,7 @@ class Learner:
         sums, grads = self.agent.ac_gradients(  # type: ignore[attr-defined]
             batch.obs, batch.action, batch.returns, batch.actor_mask, scale=scale,
             entropy_coef=cfg.entropy_coef, critic_coef=cfg.critic_coef, moves=cfg.entropy_actions == "moves")
-        loss = scale * (sums["actor"] - cfg.entropy_coef * sums["entropy"] + cfg.critic_coef * sums["critic"])
+        loss = scale * self._total(sums["actor"], sums["critic"], sums["entropy"])
         self.timers["learn_forward"] += time.perf_counter() - t0
         norm = self._step(loss, grads)
         return {"actor": sums["actor"] / n, "critic": sums["critic"] / n, "entropy": sums["entropy"] / n,

@@ -13,8 +13,9 @@ alike); times are this thread's CPU time (``time.thread_time``) and wall time.
   too (main: learner + each round's first batch; sampler: the other batches),
   and ``idle 2-core`` is the larger of the two: what the round would take on
   two idle cores if the threads never waited on each other (for a
-  synchronous configuration it is its CPU time). On a shared machine this,
-  not the wall time, is what can be compared.
+  synchronous configuration it is its CPU time; with ``+tN``, N > 1 threads
+  of parallel kernels, it is the wall time, meaningful on an idle machine only).
+  On a shared machine this, not the wall time, is what can be compared.
 
     python benchmarks/sampler_speed.py --world craft --rounds 2 --updates 30 --repeats 3
     python benchmarks/sampler_speed.py --configs torch exact fused+fused-learner+overlap
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -94,8 +96,8 @@ def main() -> None:
     p.add_argument("--calls", type=int, default=500, help="forward calls per timing")
     p.add_argument("--configs", nargs="+",
                    default=["exact", "fused", "fused+fused-learner", "fused+overlap", "fused+fused-learner+overlap"],
-                   help="FORWARD[+fused-learner][+overlap]: a --sampler-forward path, optionally with "
-                        "--learner fused and --overlap true")
+                   help="FORWARD[+fused-learner][+overlap][+tN]: a --sampler-forward path, optionally with "
+                        "--learner fused, --overlap true and --threads N (default 1)")
     p.add_argument("--switch-interval", type=float, default=None,
                    help="sys.setswitchinterval for the whole benchmark (seconds; default: Python's)")
     args = p.parse_args()
@@ -117,10 +119,13 @@ def main() -> None:
     thread_cpu: dict[str, list[float]] = {}
     for name in args.configs:
         fwd, *flags = name.split("+")
-        unknown = set(flags) - {"overlap", "fused-learner"}
-        if unknown:
-            p.error(f"--configs {name}: unknown part(s) {', '.join(sorted(unknown))} (known: overlap, fused-learner)")
-        t = Trainer(TrainConfig(**base, sampler_forward=fwd, overlap="overlap" in flags,
+        threads = [int(f[1:]) for f in flags if re.fullmatch(r"t[1-9][0-9]*", f)]
+        unknown = set(flags) - {"overlap", "fused-learner"} - {f"t{n}" for n in threads}
+        if unknown or len(threads) > 1:
+            p.error(f"--configs {name}: unknown part(s) {', '.join(sorted(unknown))} "
+                    "(known: overlap, fused-learner, tN = N threads, at most one)")
+        t = Trainer(TrainConfig(**{**base, "threads": threads[0] if threads else 1}, sampler_forward=fwd,
+                                overlap="overlap" in flags,
                                 learner="fused" if "fused-learner" in flags else "torch"), tmp / name)
         t._restore(state)
         acc = thread_cpu[name] = [0.0, 0.0]  # CPU of sample() in the main thread, in the sampler thread
@@ -148,10 +153,16 @@ def main() -> None:
     print(f"{'config':>15} {'episodes':>9} {'wall':>6} {'cpu':>6} {'main':>6} {'sampler':>7} {'idle 2-core':>11} "
           f"{'x':>5}   env  fwd  batch  l_fwd  l_bwd  l_step  (s per 1k episodes; x: idle 2-core vs the first)")
     keys = ("sample_env", "sample_forward", "sample_batch", "learn_forward", "learn_backward", "learn_step")
-    ref_idle = max(ref[4], ref[5]) / ref[0] if ref[5] > 0 else ref[2] / ref[0]
+    def idle_time(name):  # multi-threaded kernels: only the wall time says what two idle cores give
+        eps, wall, cpu, _, main_cpu, other_cpu = stats[name]
+        if trainers[name].config.threads > 1:
+            return wall
+        return max(main_cpu, other_cpu) if other_cpu > 0 else cpu
+
+    ref_idle = idle_time(args.configs[0]) / ref[0]
     for name, (eps, wall, cpu, timing, main_cpu, other_cpu) in stats.items():
         k = 1000 / eps
-        idle = max(main_cpu, other_cpu) if other_cpu > 0 else cpu
+        idle = idle_time(name)
         print(f"{name:>15} {eps:>9} {wall * k:>6.3f} {cpu * k:>6.3f} {main_cpu * k:>6.3f} {other_cpu * k:>7.3f} "
               f"{idle * k:>11.3f} {ref_idle / (idle / eps):>5.2f}   "
               + "  ".join(f"{timing.get(x, 0) * k:.3f}" for x in keys))

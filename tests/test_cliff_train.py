@@ -41,15 +41,20 @@ def test_train_cliff_writes_metrics_and_a_checkpoint(tmp_path, update):
     assert any(not b.equal(a.detach()) for b, a in zip(before, after, strict=True))
 
 
-def test_resumed_cliff_run_matches_the_uninterrupted_one(tmp_path):
-    whole = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2), tmp_path / "whole")
+@pytest.mark.parametrize("extra", [{}, {"obs_norm": True, "critic": "mlp"}], ids=["linear critic", "obs-norm + mlp critic"])
+def test_resumed_cliff_run_matches_the_uninterrupted_one(tmp_path, extra):
+    whole = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2, **extra), tmp_path / "whole")
     whole.config.episodes = 24
     whole.train()
-    part = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2), tmp_path / "part")
+    part = Trainer(tiny("ppo", ppo_epochs=1, ppo_minibatches=2, **extra), tmp_path / "part")
     part.train()  # stops after the round that passes 12 episodes
     resumed = resume(tmp_path / "part", {"episodes": 24})
-    for a, b in zip(whole.agent.parameters(), resumed.agent.parameters(), strict=True):
-        assert a.detach().equal(b.detach())
+    whole_state, resumed_state = whole.agent.state_dict(), resumed.agent.state_dict()
+    assert whole_state.keys() == resumed_state.keys()
+    if extra:
+        assert whole_state["normaliser.count"] > 0  # the statistics moved and travel in the checkpoint
+    for key, value in whole_state.items():
+        assert value.equal(resumed_state[key]), key
 
 
 def test_eval_and_render_play_a_cliff_run(tmp_path):

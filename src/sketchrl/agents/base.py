@@ -163,3 +163,6 @@ class Agent(nn.Module):
     def value(self, obs: ObsBatch) -> torch.Tensor:
         """The critic's value estimate (B,) of the return from each row."""
         raise NotImplementedError
+
+    def observe(self, obs: ObsBatch) -> None:
+        """Called by the learner with each batch before its update (running statistics; default: nothing)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: the critics of :mod:`sketchrl.agents.critic`
-CRITIC_KINDS = ("state+task", "state", "task", "none")
+CRITIC_KINDS = ("state+task", "state", "task", "none", "mlp")
 #: initial weights of the discrete MLPs (:func:`sketchrl.agents.modular.init_bounds`)
 INITS = ("torch", "unit-scaling")
 #: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over
@@ -39,6 +39,8 @@ class AgentConfig:
     init: str = "unit-scaling"
     #: one of :data:`CRITIC_KINDS`
     critic: str = "state+task"
+    #: continuous agents: normalise the features by running moments (:mod:`sketchrl.agents.normaliser`)
+    obs_norm: bool = False
     #: seed of the initial weights
     seed: int = 0
     #: option-critic: the number of options K

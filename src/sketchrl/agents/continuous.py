@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
 from sketchrl.agents.critic import Critic
+from sketchrl.agents.normaliser import RunningNormaliser
 from sketchrl.agents.policy import GaussianStop
 
 #: initial log standard deviation of every torque (std 0.61)
@@ -69,7 +71,39 @@ def control_count(info: SpecInfo, num_controls: int | None = None) -> int:
     return a
 
 
-class GaussianModularAgent(Agent):
+#: the stream the mlp critic's initial weights come from (beside the policy's, which takes the seed itself)
+CRITIC_STREAM = 11
+
+
+class NormalisedInput:
+    """The continuous agents' shared input handling: dense features, normalised under ``--obs-norm``."""
+
+    info: SpecInfo
+    normaliser: RunningNormaliser | None
+
+    def _setup_input(self, info: SpecInfo, config: AgentConfig) -> Critic:
+        """Build the normaliser (when asked for) and return the critic over the same input."""
+        self.normaliser = RunningNormaliser(info.feature_size) if config.obs_norm else None
+        critic_seed = int(np.random.SeedSequence([int(config.seed), CRITIC_STREAM]).generate_state(1)[0])
+        return Critic(config.critic, info.num_tasks, info.feature_size, hidden=config.hidden, seed=critic_seed)
+
+    def features(self, obs: ObsBatch) -> torch.Tensor:
+        """Dense (B, F) features, normalised if the agent normalises."""
+        x = obs.dense_features(self.info.feature_size)
+        return x if self.normaliser is None else self.normaliser(x)
+
+    def critic_input(self, obs: ObsBatch) -> ObsBatch:
+        """``obs`` with the features the critic reads."""
+        if self.normaliser is None:
+            return obs
+        return ObsBatch(obs.task, obs.symbol, features=self.features(obs))
+
+    def observe(self, obs: ObsBatch) -> None:
+        if self.normaliser is not None:
+            self.normaliser.update(obs.dense_features(self.info.feature_size))
+
+
+class GaussianModularAgent(NormalisedInput, Agent):
     """Gaussian + STOP subpolicies keyed by sketch symbol, critics keyed by task."""
 
     name = "modular"
@@ -82,11 +116,11 @@ class GaussianModularAgent(Agent):
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policies = GaussianSymbolPolicies(info.num_symbols, info.feature_size, config.hidden,
                                                a, config.stop_bias, gen)
-        self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
+        self.critic = self._setup_input(info, config)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
-        return self.policies(obs.dense_features(self.info.feature_size), obs.symbol)
+        return self.policies(self.features(obs), obs.symbol)
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
-        return self.critic(obs)
+        return self.critic(self.critic_input(obs))
 

@@ -3,9 +3,13 @@
 * ``state+task``: per task, a linear function of the features (the paper's);
 * ``state``: one linear function of the features shared by all tasks;
 * ``task``: one scalar per task;
-* ``none``: one scalar.
+* ``none``: one scalar;
+* ``mlp``: a shared two-layer tanh MLP of the features with one output per
+  task (the usual critic of continuous-control policy gradients: the value
+  of an ant's state is not linear in its features). Its hidden layers start
+  random (seeded), its output layer at zero.
 
-All start at zero. Sparse observations are read with one sparse product over
+All start at zero output. Sparse observations are read with one sparse product over
 (task, feature) pairs, so no dense feature matrix is ever built.
 """
 
@@ -22,17 +26,30 @@ from sketchrl.agents.sparse import sparse_linear
 class Critic(nn.Module):
     """V(s, task) of one of the four kinds; ``forward(obs) -> (B,)``."""
 
-    def __init__(self, kind: str, num_tasks: int, feature_size: int):
+    def __init__(self, kind: str, num_tasks: int, feature_size: int, hidden: int = 64, seed: int = 0):
         super().__init__()
         if kind not in CRITIC_KINDS:
             raise ValueError(f"unknown critic {kind!r}; choose from {', '.join(CRITIC_KINDS)}")
         self.kind = kind
         self.num_tasks = num_tasks
         self.feature_size = feature_size
-        heads = num_tasks if kind in ("state+task", "task") else 1
-        self.per_task = heads > 1 or kind in ("state+task", "task")
+        heads = num_tasks if kind in ("state+task", "task", "mlp") else 1
+        self.per_task = heads > 1 or kind in ("state+task", "task", "mlp")
         self.bias = nn.Parameter(torch.zeros(heads))
-        if kind in ("state+task", "state"):
+        self.torso: nn.Sequential | None = None
+        if kind == "mlp":
+            gen = torch.Generator().manual_seed(int(seed))
+            layers = []
+            for fan_in in (feature_size, hidden):
+                bound = fan_in ** -0.5
+                layer = nn.Linear(fan_in, hidden)
+                with torch.no_grad():
+                    layer.weight.copy_((torch.rand(hidden, fan_in, generator=gen) * 2 - 1) * bound)
+                    layer.bias.zero_()
+                layers += [layer, nn.Tanh()]
+            self.torso = nn.Sequential(*layers)
+            self.weight = nn.Parameter(torch.zeros(hidden, heads))
+        elif kind in ("state+task", "state"):
             self.weight = nn.Parameter(torch.zeros(heads * feature_size, 1))
         else:
             self.register_parameter("weight", None)
@@ -40,6 +57,9 @@ class Critic(nn.Module):
     def forward(self, obs: ObsBatch) -> torch.Tensor:
         head = obs.task if self.per_task else torch.zeros_like(obs.task)
         value = self.bias[head]
+        if self.torso is not None:
+            out = self.torso(obs.dense_features(self.feature_size)) @ self.weight
+            return value + out.gather(1, head.view(-1, 1)).squeeze(1)
         if self.weight is None:
             return value
         if obs.sparse:

@@ -18,13 +18,12 @@ import torch
 
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
-from sketchrl.agents.continuous import GaussianSymbolPolicies, control_count
-from sketchrl.agents.critic import Critic
+from sketchrl.agents.continuous import GaussianSymbolPolicies, NormalisedInput, control_count
 from sketchrl.agents.joint import sketch_onehot
 from sketchrl.agents.policy import GaussianStop
 
 
-class GaussianJointAgent(Agent):
+class GaussianJointAgent(NormalisedInput, Agent):
     """One Gaussian + STOP actor over ``features ++ sketch one-hot``; critics keyed by task."""
 
     name = "joint"
@@ -39,14 +38,14 @@ class GaussianJointAgent(Agent):
         self.input_size = info.feature_size + code.shape[1]
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policy = GaussianSymbolPolicies(1, self.input_size, config.hidden, a, config.stop_bias, gen)
-        self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
+        self.critic = self._setup_input(info, config)
 
     def policy_input(self, obs: ObsBatch) -> torch.Tensor:
         """The actor's input rows: dense features ++ the one-hot of the row's task's sketch."""
-        return torch.cat([obs.dense_features(self.info.feature_size), self.sketch_code[obs.task]], dim=1)
+        return torch.cat([self.features(obs), self.sketch_code[obs.task]], dim=1)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
         return self.policy(self.policy_input(obs), torch.zeros_like(obs.task))
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
-        return self.critic(obs)
+        return self.critic(self.critic_input(obs))

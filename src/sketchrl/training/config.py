@@ -83,7 +83,8 @@ class TrainConfig:
     oc_baseline: str = _f("max", "option-critic: V(s) in the termination advantage Q(s, w) - V(s) + xi: max (the max over choices, as Bacon & Precup's code) or epsilon (its expectation under the epsilon-greedy policy over options, the V_Omega of their termination gradient theorem)", choices=OC_BASELINES)
     oc_deliberation_cost: float = _f(0.0, "option-critic: deliberation cost eta (Harb et al. 2018): the critic pays eta on every option switch (U = (1 - beta) Q(s', w) + beta (max Q(s') - eta)) and the termination advantage gains + eta (0 = off)")
     oc_double_q: bool = _f(False, "option-critic: double Q-learning target (van Hasselt et al. 2016): the switch value max Q_target(s') becomes Q_target(s', argmax of the online Q) (counters the max's overestimation)")
-    critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar)", choices=CRITIC_KINDS)
+    critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar), mlp (a two-layer tanh MLP of --hidden units with a head per task; not with --learner fused)", choices=CRITIC_KINDS)
+    obs_norm: bool = _f(False, "continuous agents: feed the policy and critic the features normalised by their running mean and standard deviation (docs/cliff.md)")
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
     lr: float = _f(0.001, "RMSProp step size")
@@ -189,6 +190,7 @@ class TrainConfig:
              f"must be one of {', '.join(SAMPLER_FORWARDS)}")
         need(self.learner in LEARNER_KERNELS, "learner", f"must be one of {', '.join(LEARNER_KERNELS)}")
         need(self.learner == "torch" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
+        need(self.learner == "torch" or self.critic != "mlp", "learner", "fused has no kernel for --critic mlp (use --learner torch)")
         need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
         need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
         need(self.options is None or (isinstance(self.options, int) and self.options >= 1), "options",
@@ -218,6 +220,7 @@ class TrainConfig:
     def agent_config(self) -> AgentConfig:
         """The agent's settings taken from this config."""
         return AgentConfig(hidden=self.hidden, stop_bias=self.stop_bias, init=self.init, critic=self.critic,
+                           obs_norm=self.obs_norm,
                            seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi,
                            oc_random_terminate=self.oc_random_terminate, oc_baseline=self.oc_baseline,
                            oc_deliberation_cost=self.oc_deliberation_cost)

@@ -117,6 +117,8 @@ class Learner:
         if config.entropy_actions != "all" and not hasattr(self.head, "move_entropy"):
             raise ValueError(f"config: --entropy-actions {config.entropy_actions} needs a discrete agent "
                              f"(its policy has a STOP logit to leave out); {config.world!r} is {agent.action_kind}")
+        if config.obs_norm and agent.action_kind != "continuous":
+            raise ValueError(f"config: --obs-norm is for the continuous agents; {config.world!r} is {agent.action_kind}")
         self.fused = config.learner == "fused"
         if self.fused and not hasattr(agent, "ac_gradients"):
             raise ValueError(f"config: --learner fused has no kernel for agent {agent.name!r} "
@@ -130,6 +132,7 @@ class Learner:
         """One update; returns per-transition mean losses and the pre-clip gradient norm."""
         if torch.get_num_threads() != self.config.threads:  # something reset them (see sketchrl.threads)
             pin_threads(self.config.threads)
+        self.agent.observe(batch.obs)
         if self.mode == "ppo":
             return self._ppo(batch)
         return self._ac_fused(batch) if self.fused else self._ac(batch)

@@ -164,3 +164,15 @@ def test_cliff_runs_get_the_paths_completed_table(tmp_path):
     md = build_report(load_runs([modular, joint]), tmp_path / "r").markdown
     assert "| cliff-modular | Modular | paper | 40,000 | 0.400 | 0.95 | -0.550 |" in md
     assert "| cliff-joint | Joint | paper | 40,000 | – | 0.37 | – |" in md
+
+
+def test_cliff_runs_get_the_completion_figure_and_the_mean_counts_undrawn_tasks_as_zero(tmp_path):
+    path = write_run(tmp_path, "cliff-modular", "cliff", "modular", {"path 0": 0.5, "path 1": None})
+    lines = [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
+    for k, row in enumerate(lines, start=1):
+        row["task_completion"] = {"path 0": 0.2 * k, "path 1": None}
+    (path / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
+    run = load_runs([path])[0]
+    assert run.mean_completions().tolist() == pytest.approx([0.1, 0.2, 0.3, 0.4])
+    build_report([run], tmp_path / "r")
+    assert is_png(tmp_path / "r" / "completion_cliff.png")

@@ -150,6 +150,19 @@ def plot_comparison(
     return plot_curves([panel], path, size=(6.4, 4.2))
 
 
+def plot_completion(runs: Sequence[Run], path: Path, title: str, name_of: Callable[[Run], str],
+                    reference_of: Callable[[Run], float | None] | None = None) -> Path:
+    """Continuous worlds (Figure 4c): the share of episodes completed, averaged over every task (a
+    task not drawn counts 0), against episodes (left) and env steps (right: equal steps)."""
+    panels = []
+    for xlabel, x_of in (("episodes (millions)", Run.episodes), ("env steps (millions)", Run.transitions)):
+        curves = [Curve(_millions(x_of(run)), run.mean_completions(), label=name_of(run),
+                        reference=reference_of(run) if reference_of else None, colour=f"C{i % 10}")
+                  for i, run in enumerate(runs)]
+        panels.append(Panel(curves, title=title, xlabel=xlabel, ylabel="paths completed (mean over all tasks)"))
+    return plot_curves(panels, path, size=(11.0, 4.2))
+
+
 def learning_curve_panel(run: Run, reference: float | None = None) -> Panel:
     """One run: mean reward (bold; ``reference`` dashed), each task's reward (thin) and l_max (right axis)."""
     x = _millions(run.episodes())

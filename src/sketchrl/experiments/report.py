@@ -13,6 +13,8 @@
   agent and every non-neutral setting equal; a preset's name labels its group),
   with a table of n, mean, min and max;
 * ``curve_<run>.png`` - each run's learning curve;
+* ``completion_<world>.png`` - continuous worlds: the share of episodes
+  completed per run, against episodes and against env steps (Figure 4c);
 * ``report.md`` - the tables (for cliff runs also the share of paths
   completed, Figure 4c; for craft runs Table 1: multitask, zero-shot and
   adaptation, from ``zeroshot.json`` and ``RUN/adapt`` of ``--hold-out`` runs)
@@ -168,7 +170,14 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
             if len(compared) > 1:
                 md += [tables.budget_table(compared), ""]
         if world == "cliff":
-            md += ["Paths completed (Figure 4c; `sketchrl eval` success, – without an eval.json):", "",
+            path = figures.plot_completion(
+                in_world, out / f"completion_{_safe(world)}.png",
+                f"{world}: paths completed in training (Figure 4c; dashed: paper)",
+                name_of=lambda r: f"{reference.label(r.agent)} ({r.name})",
+                reference_of=lambda r: reference.CLIFF_COMPLETION.get(r.agent))
+            report.figures.append(path)
+            md += [f"![{world} paths completed]({path.name})", "",
+                   "Paths completed (Figure 4c; `sketchrl eval` success, – without an eval.json):", "",
                    tables.completion_table(in_world), ""]
         md += ["Final per-task training reward (last full round):", "", tables.task_table(in_world), ""]
         md += authors_section([r for r in in_world if "critic" not in r.deviations()

@@ -691,6 +691,18 @@ class Run:
     def task_curve(self, task: str) -> np.ndarray:
         return np.array([_number((r.get("task_reward") or {}).get(task)) for r in self.metrics])
 
+    def mean_completions(self) -> np.ndarray:
+        """Per row, the share of episodes completed averaged over every task (a task not drawn counts 0;
+        NaN for rows without ``task_completion``)."""
+        out = []
+        for row in self.metrics:
+            table = row.get("task_completion")
+            if not table:
+                out.append(float("nan"))
+                continue
+            out.append(sum(_number(v) if v is not None else 0.0 for v in table.values()) / len(table))
+        return np.array(out)
+
     def l_max(self) -> list[int | None]:
         """The curriculum's maximum sketch length per row (None where a row does not say)."""
         return [row.get("l_max") for row in self.metrics]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from sketchrl.agents.config import CRITIC_KINDS
+from sketchrl.agents.ac_gradient import CRITIC_LAYOUT
 from sketchrl.agents.joint import JointAgent
 from sketchrl.agents.modular import ModularAgent
 from sketchrl.agents.policy import CategoricalStop, GaussianStop
@@ -47,7 +47,7 @@ def autograd(agent, obs, action, returns, mask, scale, entropy_coef, critic_coef
     return {k: float(v.detach()) for k, v in zip(("actor", "critic", "entropy"), (actor, critic, entropy), strict=True)}, grads
 
 
-@pytest.mark.parametrize("critic", CRITIC_KINDS)
+@pytest.mark.parametrize("critic", CRITIC_LAYOUT)
 @pytest.mark.parametrize("moves", [False, True])
 @pytest.mark.parametrize("world", ["craft", "maze"])
 @pytest.mark.parametrize("agent_cls", [ModularAgent, JointAgent])
@@ -125,3 +125,12 @@ def test_fused_learner_refuses_what_it_cannot_compute(toy, tmp_path):  # noqa: F
 
     with pytest.raises(ValueError, match="--learner fused has no kernel for agent 'gaussian'"):
         Learner(Gaussian(), toy(learner="fused"))
+
+
+def test_the_fused_kernel_refuses_a_critic_it_has_no_layout_for():
+    from sketchrl.agents.ac_gradient import ac_gradients
+    from sketchrl.agents.critic import Critic
+
+    critic = Critic("mlp", num_tasks=2, feature_size=3)
+    with pytest.raises(ValueError, match="no critic 'mlp'"):
+        ac_gradients(None, critic, None, None, None, None, scale=1.0, entropy_coef=0.0, critic_coef=1.0, moves=False)

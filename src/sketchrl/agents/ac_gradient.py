@@ -180,6 +180,9 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
     entries (the joint agent's policy input appends the sketch code to the
     features the critic sees); default: all of them.
     """
+    if critic.kind not in CRITIC_LAYOUT:
+        raise ValueError(f"the fused ac kernel has no critic {critic.kind!r} "
+                         f"(it reads {', '.join(CRITIC_LAYOUT)}; use --learner torch)")
     per_task, linear = CRITIC_LAYOUT[critic.kind]
     f = policies.feature_size
     if obs.sparse:

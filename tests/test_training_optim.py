@@ -241,6 +241,9 @@ def test_learner_update_runs_on_the_configured_threads():
         def value(self, obs):
             return self.v(obs).squeeze(1)
 
+        def observe(self, obs):
+            pass
+
     g = torch.Generator().manual_seed(8)
     batch = Batch(obs=torch.randn(10, 3, generator=g), action=torch.randint(0, 4, (10,), generator=g),
                   returns=torch.rand(10, generator=g), actor_mask=torch.ones(10, dtype=torch.bool),

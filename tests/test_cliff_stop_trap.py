@@ -93,3 +93,40 @@ def test_gymnasium_info_reports_completion_and_the_paid_goal():
     _, reward, terminated, _, info = env.step({"control": np.zeros(8), "stop": 1})
     assert terminated and info["completed"] and info["reward_parts"]["goal"] == w.goal_reward
     assert reward == pytest.approx(sum(info["reward_parts"].values()))
+
+
+def off_the_goal_tile(**world_kw):
+    env = make_sketch_env("cliff", 2, tasks=["path 0"], max_subtask_steps=CAP, **world_kw)
+    env.reset(seed=1)
+    assert not env.world.goal_reached(env.task).any()  # every episode starts a segment away from its goal
+    return env
+
+
+@pytest.mark.parametrize("penalty", [0.0, -1.0])
+def test_a_final_stop_off_the_goal_pays_the_failed_stop_reward(penalty):
+    env = off_the_goal_tile(failed_stop_reward=penalty)
+    r = env.step({"control": np.zeros((2, 8)), "stop": np.array([1, 0])})
+    assert r.terminated.tolist() == [True, False] and not r.completed.any()
+    assert r.reward[0] == pytest.approx(penalty)  # a STOP step moves nothing: the penalty is all it pays
+    # the forced final STOP off the goal pays it too: no way to end an episode off the goal for free
+    total = 0.0
+    for _ in range(CAP + 1):
+        r = env.step({"control": np.zeros((2, 8)), "stop": np.array([0, 0])}, np.array([False, True]))
+        total = r.reward[1]
+        if r.terminated[1]:
+            break
+    assert r.terminated[1] and r.forced[1] and not r.completed[1]
+    assert total == pytest.approx(penalty, abs=0.05)  # the last (STOP) step: the penalty (+ no world reward)
+
+
+def test_the_gymnasium_env_reports_the_failed_stop_part():
+    import gymnasium as gym
+
+    import sketchrl  # noqa: F401 (registers the envs)
+
+    env = gym.make("sketchrl/Cliff-v0", task="path 0", failed_stop_reward=-1.0)
+    env.reset(seed=3)
+    _, reward, terminated, _, info = env.step({"control": np.zeros(8, np.float32), "stop": 1})
+    assert terminated and not info["completed"]
+    assert info["reward_parts"]["failed_stop"] == -1.0
+    assert sum(info["reward_parts"].values()) == pytest.approx(reward)

@@ -154,6 +154,8 @@ class SketchEnv(gym.Env):
             parts = dict(self.core.world.reward_parts(0))
             paid = bool(result.completed[0])  # the final STOP with the goal met paid the goal reward
             parts["goal"] = float(self.core.world.goal_reward) if paid else 0.0
+            final_stop = bool(result.stopped[0]) and terminated and not paid
+            parts["failed_stop"] = float(getattr(self.core.world, "failed_stop_reward", 0.0)) if final_stop else 0.0
             info["reward_parts"] = parts
         return obs, reward, terminated, truncated, info
 

@@ -48,7 +48,8 @@ def _begin(stop_requested, active, sub_steps, max_sub, is_stop, forced, acting):
 
 @nb.njit(cache=True, nogil=True)
 def _end(active, is_stop, world_reward, world_terminated, goal, goal_reward, task, pointer,
-         sub_steps, t, lengths, max_steps, reward, terminated, truncated, completed, forced, pay_forced):
+         sub_steps, t, lengths, max_steps, reward, terminated, truncated, completed, forced, pay_forced,
+         failed_stop_reward):
     for i in range(active.shape[0]):
         completed[i] = False
         if not active[i]:
@@ -67,6 +68,8 @@ def _end(active, is_stop, world_reward, world_terminated, goal, goal_reward, tas
                 if goal[i] and (pay_forced or not forced[i]):
                     r += goal_reward
                     completed[i] = True
+                else:
+                    r += failed_stop_reward
         else:
             sub_steps[i] += 1
         reward[i] = r
@@ -106,8 +109,12 @@ class StepResult:
     #: True where this step was the final STOP (chosen or forced) with the task's
     #: goal met, i.e. where the goal reward was paid: the episode completed its
     #: task (the completion curriculum reads it). A world with
-    #: ``goal_on_forced_stop = False`` pays (and completes) only on a chosen STOP.
+    #: ``goal_on_forced_stop = False`` pays (and completes) only on a chosen STOP;
+    #: a final STOP that does not complete pays the world's ``failed_stop_reward``
+    #: (default 0; the cliff's world file sets it).
     completed: np.ndarray | None = None
+    #: True where this step was a STOP (chosen or forced)
+    stopped: np.ndarray | None = None
 
 
 class SketchVecEnv:
@@ -244,9 +251,10 @@ class SketchVecEnv:
         _end(active, self._is_stop, world_reward, world_terminated, goal, float(self.world.goal_reward),
              self.task, self.pointer, self.sub_steps, self.t, self.sketch_lengths, self.max_steps,
              self._reward, self._terminated, self._truncated, self._completed, self._forced,
-             bool(getattr(self.world, "goal_on_forced_stop", True)))
+             bool(getattr(self.world, "goal_on_forced_stop", True)),
+             float(getattr(self.world, "failed_stop_reward", 0.0)))
         return StepResult(self._reward, self._terminated, self._truncated, self._forced, self._symbol_before,
-                          self._completed)
+                          self._completed, self._is_stop)
 
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
         self.world.write_features(out, rows)

@@ -181,6 +181,11 @@ class CliffSettings:
         if not isinstance(self.goal_on_forced_stop, bool):
             raise WorldFileError(path, "cliff.goal_on_forced_stop",
                                  f"expected true or false, got {self.goal_on_forced_stop!r}")
+        #: the bail-out (docs/cliff.md): paid by a final STOP that does not complete the path
+        value = table.get("failed_stop_reward", 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise WorldFileError(path, "cliff.failed_stop_reward", f"expected a number, got {value!r}")
+        self.failed_stop_reward = float(value)
         #: how the copies are stepped, one of :data:`STEPPERS` (default ``rollout``)
         self.stepper = table.get("stepper", "rollout")
         if self.stepper not in STEPPERS:
@@ -224,6 +229,7 @@ class CliffWorld(World):
         stepper: str | None = None,
         goal_step_reward: float | None = None,
         goal_on_forced_stop: bool | None = None,
+        failed_stop_reward: float | None = None,
     ):
         super().__init__(spec, num_envs)
         self.settings = cfg = CliffSettings(spec)
@@ -239,6 +245,9 @@ class CliffWorld(World):
         #: whether a *forced* final STOP on the goal still pays ``goal_reward`` (the sketch layer reads
         #: it; world file ``[cliff] goal_on_forced_stop``, absent: true as in the grid worlds)
         self.goal_on_forced_stop = cfg.goal_on_forced_stop if goal_on_forced_stop is None else bool(goal_on_forced_stop)
+        #: paid (by the sketch layer) at a final STOP, chosen or forced, that does not complete the
+        #: path; world file ``[cliff] failed_stop_reward``, absent: 0
+        self.failed_stop_reward = cfg.failed_stop_reward if failed_stop_reward is None else float(failed_stop_reward)
         if num_threads is not None and num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         self.num_threads = int(num_threads) if num_threads is not None else min(2, os.cpu_count() or 1)

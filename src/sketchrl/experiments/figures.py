@@ -155,11 +155,12 @@ def plot_completion(runs: Sequence[Run], path: Path, title: str, name_of: Callab
     """Continuous worlds (Figure 4c): the share of episodes completed, averaged over every task (a
     task not drawn counts 0), against episodes (left) and env steps (right: equal steps)."""
     panels = []
-    for xlabel, x_of in (("episodes (millions)", Run.episodes), ("env steps (millions)", Run.transitions)):
+    for heading, xlabel, x_of in ((title, "episodes (millions)", Run.episodes),
+                                  ("the same at equal env steps", "env steps (millions)", Run.transitions)):
         curves = [Curve(_millions(x_of(run)), run.mean_completions(), label=name_of(run),
                         reference=reference_of(run) if reference_of else None, colour=f"C{i % 10}")
                   for i, run in enumerate(runs)]
-        panels.append(Panel(curves, title=title, xlabel=xlabel, ylabel="paths completed (mean over all tasks)"))
+        panels.append(Panel(curves, title=heading, xlabel=xlabel, ylabel="paths completed (mean over all tasks)"))
     return plot_curves(panels, path, size=(11.0, 4.2))
 
 

@@ -172,7 +172,7 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
         if world == "cliff":
             path = figures.plot_completion(
                 in_world, out / f"completion_{_safe(world)}.png",
-                f"{world}: paths completed in training (Figure 4c; dashed: paper)",
+                f"{world}: paths completed (Figure 4c; dashed: paper)",
                 name_of=lambda r: f"{reference.label(r.agent)} ({r.name})",
                 reference_of=lambda r: reference.CLIFF_COMPLETION.get(r.agent))
             report.figures.append(path)

@@ -142,10 +142,13 @@ def test_golden_replay_of_committed_runs_reproduces_their_l_max(run_dir):
     c = fresh()
     recorded = [row["l_max"] for row in rows]
     replayed = []
+    def column(table):
+        return np.array([np.nan if table.get(n) is None else table[n] for n in spec.task_names])
+
     for row in rows:
         replayed.append(c.l_max)
-        table = row["task_reward"]
-        c.end_round(np.array([np.nan if table.get(n) is None else table[n] for n in spec.task_names]))
+        completion = row.get("task_completion")  # what a completion-signal curriculum (the cliff's) reads
+        c.end_round(column(row["task_reward"]), column(completion) if completion else None)
         if row.get("restart"):
             c = fresh()
     assert replayed == recorded

@@ -155,7 +155,7 @@ class SketchEnv(gym.Env):
             paid = bool(result.completed[0])  # the final STOP with the goal met paid the goal reward
             parts["goal"] = float(self.core.world.goal_reward) if paid else 0.0
             final_stop = bool(result.stopped[0]) and terminated and not paid
-            parts["failed_stop"] = float(getattr(self.core.world, "failed_stop_reward", 0.0)) if final_stop else 0.0
+            parts["failed_stop"] = float(self.core.world.failed_stop_reward) if final_stop else 0.0
             info["reward_parts"] = parts
         return obs, reward, terminated, truncated, info
 

@@ -251,8 +251,7 @@ class SketchVecEnv:
         _end(active, self._is_stop, world_reward, world_terminated, goal, float(self.world.goal_reward),
              self.task, self.pointer, self.sub_steps, self.t, self.sketch_lengths, self.max_steps,
              self._reward, self._terminated, self._truncated, self._completed, self._forced,
-             bool(getattr(self.world, "goal_on_forced_stop", True)),
-             float(getattr(self.world, "failed_stop_reward", 0.0)))
+             bool(self.world.goal_on_forced_stop), float(self.world.failed_stop_reward))
         return StepResult(self._reward, self._terminated, self._truncated, self._forced, self._symbol_before,
                           self._completed, self._is_stop)
 

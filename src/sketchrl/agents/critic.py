@@ -17,14 +17,18 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn.utils import skip_init
 
 from sketchrl.agents.base import ObsBatch
 from sketchrl.agents.config import CRITIC_KINDS
 from sketchrl.agents.sparse import sparse_linear
 
+#: the kinds with one value head per task
+PER_TASK_KINDS = ("state+task", "task", "mlp")
+
 
 class Critic(nn.Module):
-    """V(s, task) of one of the four kinds; ``forward(obs) -> (B,)``."""
+    """V(s, task) of one of :data:`~sketchrl.agents.config.CRITIC_KINDS`; ``forward(obs) -> (B,)``."""
 
     def __init__(self, kind: str, num_tasks: int, feature_size: int, hidden: int = 64, seed: int = 0):
         super().__init__()
@@ -33,8 +37,8 @@ class Critic(nn.Module):
         self.kind = kind
         self.num_tasks = num_tasks
         self.feature_size = feature_size
-        heads = num_tasks if kind in ("state+task", "task", "mlp") else 1
-        self.per_task = heads > 1 or kind in ("state+task", "task", "mlp")
+        self.per_task = kind in PER_TASK_KINDS
+        heads = num_tasks if self.per_task else 1
         self.bias = nn.Parameter(torch.zeros(heads))
         self.torso: nn.Sequential | None = None
         if kind == "mlp":
@@ -42,7 +46,7 @@ class Critic(nn.Module):
             layers = []
             for fan_in in (feature_size, hidden):
                 bound = fan_in ** -0.5
-                layer = nn.Linear(fan_in, hidden)
+                layer = skip_init(nn.Linear, fan_in, hidden)  # no draw from torch's global generator
                 with torch.no_grad():
                     layer.weight.copy_((torch.rand(hidden, fan_in, generator=gen) * 2 - 1) * bound)
                     layer.bias.zero_()

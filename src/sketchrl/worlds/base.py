@@ -35,6 +35,10 @@ class World(ABC):
     continuous: ClassVar[bool] = False
     #: reward paid at the final STOP when the task's goal holds
     goal_reward: float = 1.0
+    #: whether a *forced* final STOP (the subtask cap) with the goal met still pays ``goal_reward``
+    goal_on_forced_stop: bool = True
+    #: reward paid at a final STOP, chosen or forced, that does not complete the task
+    failed_stop_reward: float = 0.0
 
     spec: WorldSpec
     num_envs: int

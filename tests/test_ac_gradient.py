@@ -19,10 +19,10 @@ from training_toy import stable
 
 
 def craft_batch(critic: str, seed: int = 0, n: int = 64, steps: int = 6, world: str = "craft",
-                agent_cls: type = ModularAgent):
+                agent_cls: type = ModularAgent, **config):
     """An agent with perturbed weights and critic, and a batch of real observations (sparse where the world has them)."""
     sparse = world == "craft"
-    agent, buf = observed(world, agent_cls, n, steps, seed, sparse=sparse, critic=critic)
+    agent, buf = observed(world, agent_cls, n, steps, seed, sparse=sparse, critic=critic, **config)
     rng = np.random.default_rng(seed)
     parts = [buf.view(slot) for slot in range(steps)]
     obs = parts[0]

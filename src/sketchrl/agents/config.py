@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 #: the critics of :mod:`sketchrl.agents.critic`
 CRITIC_KINDS = ("state+task", "state", "task", "none", "mlp")
+#: initial weights of the linear critics (:class:`sketchrl.agents.critic.Critic`): zeros, or the authors'
+#: unit scaling over the critic's input
+CRITIC_INITS = ("zeros", "unit-scaling")
 #: initial weights of the discrete MLPs (:func:`sketchrl.agents.modular.init_bounds`)
 INITS = ("torch", "unit-scaling")
 #: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over
@@ -39,6 +42,8 @@ class AgentConfig:
     init: str = "unit-scaling"
     #: one of :data:`CRITIC_KINDS`
     critic: str = "state+task"
+    #: one of :data:`CRITIC_INITS`; ``unit-scaling`` also makes the joint agent's critic read its policy's input
+    critic_init: str = "zeros"
     #: continuous agents: normalise the features by running moments (:mod:`sketchrl.agents.normaliser`)
     obs_norm: bool = False
     #: seed of the initial weights
@@ -61,6 +66,10 @@ class AgentConfig:
             raise ValueError(f"agent config: oc_deliberation_cost must be >= 0, got {self.oc_deliberation_cost!r}")
         if self.critic not in CRITIC_KINDS:
             raise ValueError(f"agent config: unknown critic {self.critic!r}; choose from {', '.join(CRITIC_KINDS)}")
+        if self.critic_init not in CRITIC_INITS:
+            raise ValueError(f"agent config: unknown critic_init {self.critic_init!r}; choose from {', '.join(CRITIC_INITS)}")
+        if self.critic_init != "zeros" and self.critic == "mlp":
+            raise ValueError("agent config: critic_init 'unit-scaling' is for the linear critics, not critic 'mlp'")
         if self.init not in INITS:
             raise ValueError(f"agent config: unknown init {self.init!r}; choose from {', '.join(INITS)}")
         if not isinstance(self.hidden, int) or self.hidden < 1:

@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import torch
 from torch import nn
 
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
-from sketchrl.agents.critic import Critic
+from sketchrl.agents.critic import Critic, critic_seed
 from sketchrl.agents.normaliser import RunningNormaliser
 from sketchrl.agents.policy import GaussianStop
 
@@ -71,10 +70,6 @@ def control_count(info: SpecInfo, num_controls: int | None = None) -> int:
     return a
 
 
-#: the stream the mlp critic's initial weights come from (beside the policy's, which takes the seed itself)
-CRITIC_STREAM = 11
-
-
 class NormalisedInput:
     """The continuous agents' shared input handling: dense features, normalised under ``--obs-norm``."""
 
@@ -84,8 +79,8 @@ class NormalisedInput:
     def _setup_input(self, info: SpecInfo, config: AgentConfig) -> Critic:
         """Build the normaliser (when asked for) and return the critic over the same input."""
         self.normaliser = RunningNormaliser(info.feature_size) if config.obs_norm else None
-        critic_seed = int(np.random.SeedSequence([int(config.seed), CRITIC_STREAM]).generate_state(1)[0])
-        return Critic(config.critic, info.num_tasks, info.feature_size, hidden=config.hidden, seed=critic_seed)
+        return Critic(config.critic, info.num_tasks, info.feature_size, hidden=config.hidden,
+                      seed=critic_seed(config.seed), init=config.critic_init)
 
     def features(self, obs: ObsBatch) -> torch.Tensor:
         """Dense (B, F) features, normalised if the agent normalises."""

@@ -9,31 +9,54 @@
   of an ant's state is not linear in its features). Its hidden layers start
   random (seeded), its output layer at zero.
 
-All start at zero output. Sparse observations are read with one sparse product over
-(task, feature) pairs, so no dense feature matrix is ever built.
+All start at zero output by default (``init="zeros"``). ``init="unit-scaling"``
+starts the linear weights of ``state+task`` and ``state`` as the authors' code
+did: U(+-1.43 sqrt(3 / fan_in)) over the critic's input, biases zero, so the
+first baselines are random values of order 0.3-0.5 (on the maze) rather than 0;
+the scalar kinds start at 0 either way, as theirs did. Sparse observations are
+read with one sparse product over (task, feature) pairs, so no dense feature
+matrix is ever built.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils import skip_init
 
 from sketchrl.agents.base import ObsBatch
-from sketchrl.agents.config import CRITIC_KINDS
+from sketchrl.agents.config import CRITIC_INITS, CRITIC_KINDS
 from sketchrl.agents.sparse import sparse_linear
 
 #: the kinds with one value head per task
 PER_TASK_KINDS = ("state+task", "task", "mlp")
+#: the kinds with a linear weight over the features (the ones ``init="unit-scaling"`` draws)
+LINEAR_KINDS = ("state+task", "state")
+#: the stream the critic's initial weights come from (beside the policy's, which takes the seed itself)
+CRITIC_STREAM = 11
+#: the authors' TensorFlow ``uniform_unit_scaling_initializer(factor=1.43)``
+UNIT_SCALING_FACTOR = 1.43
+
+
+def critic_seed(seed: int) -> int:
+    """The seed of a critic's initial weights, drawn from the run's seed on its own stream."""
+    return int(np.random.SeedSequence([int(seed), CRITIC_STREAM]).generate_state(1)[0])
 
 
 class Critic(nn.Module):
     """V(s, task) of one of :data:`~sketchrl.agents.config.CRITIC_KINDS`; ``forward(obs) -> (B,)``."""
 
-    def __init__(self, kind: str, num_tasks: int, feature_size: int, hidden: int = 64, seed: int = 0):
+    def __init__(self, kind: str, num_tasks: int, feature_size: int, hidden: int = 64, seed: int = 0,
+                 init: str = "zeros"):
         super().__init__()
         if kind not in CRITIC_KINDS:
             raise ValueError(f"unknown critic {kind!r}; choose from {', '.join(CRITIC_KINDS)}")
+        if init not in CRITIC_INITS:
+            raise ValueError(f"unknown critic init {init!r}; choose from {', '.join(CRITIC_INITS)}")
+        if init != "zeros" and kind == "mlp":
+            raise ValueError("critic init 'unit-scaling' is for the linear critics (state+task, state); "
+                             "the mlp critic draws its own hidden layers")
         self.kind = kind
         self.num_tasks = num_tasks
         self.feature_size = feature_size
@@ -53,8 +76,13 @@ class Critic(nn.Module):
                 layers += [layer, nn.Tanh()]
             self.torso = nn.Sequential(*layers)
             self.weight = nn.Parameter(torch.zeros(hidden, heads))
-        elif kind in ("state+task", "state"):
+        elif kind in LINEAR_KINDS:
             self.weight = nn.Parameter(torch.zeros(heads * feature_size, 1))
+            if init == "unit-scaling":
+                bound = UNIT_SCALING_FACTOR * (3.0 / feature_size) ** 0.5
+                gen = torch.Generator().manual_seed(int(seed))
+                with torch.no_grad():
+                    self.weight.copy_((torch.rand(heads * feature_size, 1, generator=gen) * 2 - 1) * bound)
         else:
             self.register_parameter("weight", None)
 

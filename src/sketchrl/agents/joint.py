@@ -15,6 +15,12 @@ sketch part of the weight, ``(code @ W1[F:])[task]`` (a (tasks x H) table), whic
 is the same function with a handful of tensor operations per batch. The policy is
 not told the sketch pointer; like the modular agent it sees only features (and
 here the sketch).
+
+The critic reads the features alone by default. With ``critic_init
+"unit-scaling"`` it is the authors' critic: the same input as the policy
+(features ++ sketch one-hot), its weights drawn by unit scaling over that width.
+The sketch part is then a learnt per-task offset held in the sketch slots' own
+weights, as in their code.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import torch
 from sketchrl.agents.ac_gradient import ac_gradients
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
-from sketchrl.agents.critic import Critic
+from sketchrl.agents.critic import Critic, critic_seed
 from sketchrl.agents.modular import SymbolMLPs
 from sketchrl.agents.policy import CategoricalStop
 from sketchrl.agents.sampler_forward import SamplerForward
@@ -98,7 +104,11 @@ class JointAgent(Agent):
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policy = SketchConditionedMLP(info.feature_size, torch.from_numpy(code), config.hidden,
                                            info.num_actions, config.stop_bias, gen, config.init)
-        self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
+        #: does the critic read the policy's input (features ++ sketch), as the authors' did?
+        self.critic_reads_sketch = config.critic_init == "unit-scaling"
+        critic_width = self.input_size if self.critic_reads_sketch else info.feature_size
+        self.critic = Critic(config.critic, info.num_tasks, critic_width, seed=critic_seed(config.seed),
+                             init=config.critic_init)
 
     def policy_input(self, obs: ObsBatch) -> ObsBatch:
         """The observation with the sketch one-hot appended, under the single symbol 0.
@@ -134,12 +144,15 @@ class JointAgent(Agent):
         return self.policy(obs)
 
     def value(self, obs: ObsBatch) -> torch.Tensor:
-        return self.critic(obs)
+        return self.critic(self.policy_input(obs) if self.critic_reads_sketch else obs)
 
     def ac_gradients(self, obs: ObsBatch, action: torch.Tensor, returns: torch.Tensor, actor_mask: torch.Tensor,
                      **coefs: float) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
         """The actor-critic losses and gradients in one kernel over the written-out policy input
-        (``--learner fused``; the critic reads the features alone)."""
+        (``--learner fused``; the critic reads the features alone, or all of it when it reads the sketch)."""
+        if self.critic_reads_sketch:
+            return ac_gradients(self.policy, self.critic, self.policy_input(obs), action, returns, actor_mask,
+                                **coefs)
         if obs.sparse:
             k = obs.active_indices.shape[1]
             raw = (obs.active_counts.numpy() if obs.active_counts is not None

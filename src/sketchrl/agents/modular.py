@@ -26,13 +26,10 @@ from torch import nn
 from sketchrl.agents.ac_gradient import ac_gradients
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import INITS, AgentConfig
-from sketchrl.agents.critic import Critic
+from sketchrl.agents.critic import UNIT_SCALING_FACTOR, Critic, critic_seed
 from sketchrl.agents.policy import CategoricalStop
 from sketchrl.agents.sampler_forward import SamplerForward
 from sketchrl.agents.sparse import sparse_linear
-
-#: the authors' TensorFlow ``uniform_unit_scaling_initializer(factor=1.43)``
-UNIT_SCALING_FACTOR = 1.43
 
 
 def init_bounds(init: str, fan_in_1: int, fan_in_2: int) -> tuple[float, float, float]:
@@ -103,7 +100,8 @@ class ModularAgent(Agent):
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policies = SymbolMLPs(info.num_symbols, info.feature_size, config.hidden,
                                    info.num_actions, config.stop_bias, gen, config.init)
-        self.critic = Critic(config.critic, info.num_tasks, info.feature_size)
+        self.critic = Critic(config.critic, info.num_tasks, info.feature_size, seed=critic_seed(config.seed),
+                             init=config.critic_init)
 
     def forward_policy(self, obs: ObsBatch) -> torch.Tensor:
         return self.policies(obs)

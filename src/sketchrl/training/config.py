@@ -17,7 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sketchrl.agents.config import CRITIC_KINDS, INITS, OC_BASELINES, AgentConfig, default_options
+from sketchrl.agents.config import (
+    CRITIC_INITS,
+    CRITIC_KINDS,
+    INITS,
+    OC_BASELINES,
+    AgentConfig,
+    default_options,
+)
 from sketchrl.training.curriculum import MODES as CURRICULA
 from sketchrl.training.curriculum import SIGNALS as CURRICULUM_SIGNALS
 
@@ -84,6 +91,7 @@ class TrainConfig:
     oc_deliberation_cost: float = _f(0.0, "option-critic: deliberation cost eta (Harb et al. 2018): the critic pays eta on every option switch (U = (1 - beta) Q(s', w) + beta (max Q(s') - eta)) and the termination advantage gains + eta (0 = off)")
     oc_double_q: bool = _f(False, "option-critic: double Q-learning target (van Hasselt et al. 2016): the switch value max Q_target(s') becomes Q_target(s', argmax of the online Q) (counters the max's overestimation)")
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar), mlp (a two-layer tanh MLP of --hidden units with a head per task; not with --learner fused)", choices=CRITIC_KINDS)
+    critic_init: str = _f("zeros", "initial weights of the linear critics: zeros (ours: every baseline starts at 0) or unit-scaling (the authors' code: U(+-1.43 sqrt(3/fan_in)) over the critic's input, which for the joint agent is its policy's input, features + sketch one-hot; docs/baselines.md)", choices=CRITIC_INITS)
     obs_norm: bool = _f(False, "continuous agents: feed the policy and critic the features normalised by their running mean and standard deviation (docs/cliff.md)")
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
@@ -190,6 +198,9 @@ class TrainConfig:
              f"must be one of {', '.join(SAMPLER_FORWARDS)}")
         need(self.learner in LEARNER_KERNELS, "learner", f"must be one of {', '.join(LEARNER_KERNELS)}")
         need(self.learner == "torch" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
+        need(self.critic_init in CRITIC_INITS, "critic_init", f"must be one of {', '.join(CRITIC_INITS)}")
+        need(self.critic_init == "zeros" or self.critic != "mlp", "critic_init",
+             "unit-scaling is for the linear critics (state+task, state), not --critic mlp")
         need(self.learner == "torch" or self.critic != "mlp", "learner", "fused has no kernel for --critic mlp (use --learner torch)")
         need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
         need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
@@ -220,7 +231,7 @@ class TrainConfig:
     def agent_config(self) -> AgentConfig:
         """The agent's settings taken from this config."""
         return AgentConfig(hidden=self.hidden, stop_bias=self.stop_bias, init=self.init, critic=self.critic,
-                           obs_norm=self.obs_norm,
+                           critic_init=self.critic_init, obs_norm=self.obs_norm,
                            seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi,
                            oc_random_terminate=self.oc_random_terminate, oc_baseline=self.oc_baseline,
                            oc_deliberation_cost=self.oc_deliberation_cost)
@@ -289,7 +300,7 @@ def _progress_arg(text: str) -> str:
 #: ``train --help`` groups: title -> the config fields shown under it (fields not listed go to "other")
 HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "world": ("world", "world_file", "tasks", "max_steps", "max_subtask_steps", "num_envs", "sparse"),
-    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic"),
+    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init"),
     "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_initial", "entropy_coef",
                   "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
                   "ppo_minibatches", "ppo_clip"),

@@ -40,7 +40,12 @@ A run is one folder ``runs/<world>__<agent>__<seed>__<YYYYmmdd-HHMMSS>/`` (or
     (temp file + ``os.replace``) and read by :func:`load_checkpoint` with
     ``torch.load(path, weights_only=True)``;
 ``eval.json``
-    an :class:`EvalResult`, written by ``sketchrl eval`` (:func:`write_eval`).
+    an :class:`EvalResult`, written by ``sketchrl eval`` (:func:`write_eval`);
+``world.toml``
+    the text of the world file the run started with (:func:`write_world_copy`);
+    ``--resume`` refuses a world file that has changed since
+    (:func:`check_world_unchanged`), and ``--world-file RUN/world.toml``
+    starts a new run on the same world.
 
 Two kinds of readers: the trainer and ``sketchrl eval`` need every field and
 get errors for anything missing (:func:`read_config`, :func:`read_metrics`,
@@ -76,6 +81,8 @@ EVAL = "eval.json"
 ZEROSHOT = "zeroshot.json"
 TENSORBOARD = "tb"
 LOG = "train.log"
+#: a copy of the world file the run started with (``--resume`` refuses a world file that changed since)
+WORLD = "world.toml"
 
 #: version of the checkpoint layout; a checkpoint of another format is refused
 CHECKPOINT_FORMAT = 1
@@ -250,6 +257,28 @@ def _read_json(path: Path) -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise RunFolderError(path, f"not valid JSON: {e}") from None
+
+
+# --- world.toml ------------------------------------------------------------------
+def write_world_copy(run_dir: Path | str, world_file: Path | str) -> None:
+    """Keep the exact text of the world file a new run starts with, atomically."""
+    _write_atomically(Path(run_dir) / WORLD, Path(world_file).read_text())
+
+
+def check_world_unchanged(run_dir: Path | str, world_file: Path | str) -> None:
+    """Refuse to resume on a world file whose text differs from the run's copy (runs without a copy pass).
+
+    An edited world file (a reward, a cap, a geometry) would change the
+    environment in the middle of the run, silently, so ``--resume`` would no
+    longer continue the run it names.
+    """
+    copy = Path(run_dir) / WORLD
+    if not copy.exists():
+        return
+    if copy.read_text() != Path(world_file).read_text():
+        raise RunFolderError(Path(world_file), (
+            f"the world file differs from the one this run started with ({copy}); resuming would change "
+            f"the environment mid-run. Restore it, or start a new run on the old one with --world-file {copy}"))
 
 
 # --- config.json -----------------------------------------------------------------

@@ -187,6 +187,7 @@ class Trainer:
         #: one line about metrics.jsonl lines dropped on resume (None: nothing dropped)
         self.resume_note: str | None = None
         if resume:
+            runs.check_world_unchanged(self.run_dir, spec.path)
             path = self.run_dir / runs.CHECKPOINT
             try:
                 self._restore(load_checkpoint(path))
@@ -216,6 +217,7 @@ class Trainer:
             raise FileExistsError(f"{d}: the run folder exists and is not empty (use --resume {d} to continue it)")
         d.mkdir(parents=True, exist_ok=True)
         save_config(self.config, d)
+        runs.write_world_copy(d, self.env.spec.path)
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -5,7 +5,9 @@
 
 A path is completed when the episode ends with the final STOP (chosen or
 forced) while the torso is on the goal tile -- the event the sketch layer pays
-the goal reward for. ``progress`` is the share of the path's length covered
+the goal reward for. ``stopped`` is the share of episodes that ended by a final
+STOP off the goal tile without a fall (the bail-out of docs/cliff.md); with
+``completed`` and ``fell`` it leaves the episodes cut by the step cap. ``progress`` is the share of the path's length covered
 (the torso's arc length at the end of the episode / the path's length).
 """
 
@@ -34,7 +36,7 @@ def run_episodes(env: SketchVecEnv, policy, episodes: int, seed: int) -> dict[st
     feats = np.zeros((n, env.world.feature_size), np.float32)
     active = np.ones(n, bool)
     started = n
-    stats = {"completed": 0, "fell": 0, "episodes": 0, "reward": 0.0, "progress": 0.0, "length": 0}
+    stats = {"completed": 0, "fell": 0, "stopped": 0, "episodes": 0, "reward": 0.0, "progress": 0.0, "length": 0}
     ep_reward = np.zeros(n)
     while active.any():
         env.write_features(feats)
@@ -50,14 +52,17 @@ def run_episodes(env: SketchVecEnv, policy, episodes: int, seed: int) -> dict[st
         for i in np.flatnonzero(done):
             stats["episodes"] += 1
             stats["completed"] += int(res.terminated[i] and final[i] and goal[i])
-            stats["fell"] += int(w.parts[i, 3] != 0)
+            fell = w.parts[i, 3] != 0
+            stats["fell"] += int(fell)
+            stats["stopped"] += int(res.terminated[i] and final[i] and not goal[i] and not fell)
             stats["reward"] += float(ep_reward[i])
             stats["progress"] += float(w.s[i] / w.cum[i, w.nseg[i]])
             stats["length"] += int(env.t[i])
         ep_reward[done] = 0.0
         started += restart_within_budget(env, done, active, episodes - started)
     k = max(stats["episodes"], 1)
-    return {"completed": stats["completed"] / k, "fell": stats["fell"] / k, "reward": stats["reward"] / k,
+    return {"completed": stats["completed"] / k, "fell": stats["fell"] / k, "stopped": stats["stopped"] / k,
+            "reward": stats["reward"] / k,
             "progress": stats["progress"] / k, "length": stats["length"] / k, "episodes": stats["episodes"]}
 
 
@@ -105,7 +110,7 @@ def main() -> None:
     for t, task in enumerate(args.tasks):
         rows[task] = run_episodes(make(task), policy, args.episodes, args.seed + t)
         print(json.dumps({"task": task, **{k: round(v, 3) for k, v in rows[task].items()}}), flush=True)
-    mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 3) for k in ("completed", "fell", "progress", "reward")}
+    mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 3) for k in ("completed", "fell", "stopped", "progress", "reward")}
     print(json.dumps({"mean": mean, "run": args.run or "random", "greedy": args.greedy}))
 
 

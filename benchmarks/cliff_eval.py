@@ -7,8 +7,9 @@ A path is completed when the episode ends with the final STOP (chosen or
 forced) while the torso is on the goal tile -- the event the sketch layer pays
 the goal reward for. ``stopped`` is the share of episodes that ended by a final
 STOP off the goal tile without a fall (the bail-out of docs/cliff.md); with
-``completed`` and ``fell`` it leaves the episodes cut by the step cap. ``progress`` is the share of the path's length covered
-(the torso's arc length at the end of the episode / the path's length).
+``completed`` and ``fell`` it leaves the episodes cut by the step cap.
+``progress`` is the share of the path's length covered (the torso's arc length
+at the end of the episode / the path's length).
 """
 
 from __future__ import annotations
@@ -51,19 +52,19 @@ def run_episodes(env: SketchVecEnv, policy, episodes: int, seed: int) -> dict[st
         final = env.pointer >= env.sketch_lengths[env.task]
         for i in np.flatnonzero(done):
             stats["episodes"] += 1
-            stats["completed"] += int(res.terminated[i] and final[i] and goal[i])
+            final_stop = res.terminated[i] and final[i]
             fell = w.parts[i, 3] != 0
+            stats["completed"] += int(final_stop and goal[i])
             stats["fell"] += int(fell)
-            stats["stopped"] += int(res.terminated[i] and final[i] and not goal[i] and not fell)
+            stats["stopped"] += int(final_stop and not goal[i] and not fell)
             stats["reward"] += float(ep_reward[i])
             stats["progress"] += float(w.s[i] / w.cum[i, w.nseg[i]])
             stats["length"] += int(env.t[i])
         ep_reward[done] = 0.0
         started += restart_within_budget(env, done, active, episodes - started)
     k = max(stats["episodes"], 1)
-    return {"completed": stats["completed"] / k, "fell": stats["fell"] / k, "stopped": stats["stopped"] / k,
-            "reward": stats["reward"] / k,
-            "progress": stats["progress"] / k, "length": stats["length"] / k, "episodes": stats["episodes"]}
+    return {**{key: stats[key] / k for key in ("completed", "fell", "stopped", "reward", "progress", "length")},
+            "episodes": stats["episodes"]}
 
 
 def agent_policy(agent, generator: torch.Generator, greedy: bool):

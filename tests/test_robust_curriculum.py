@@ -142,6 +142,7 @@ def test_golden_replay_of_committed_runs_reproduces_their_l_max(run_dir):
     c = fresh()
     recorded = [row["l_max"] for row in rows]
     replayed = []
+
     def column(table):
         return np.array([np.nan if table.get(n) is None else table[n] for n in spec.task_names])
 

@@ -20,6 +20,8 @@ matrix is ever built.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import nn
@@ -37,6 +39,11 @@ LINEAR_KINDS = ("state+task", "state")
 CRITIC_STREAM = 11
 #: the authors' TensorFlow ``uniform_unit_scaling_initializer(factor=1.43)``
 UNIT_SCALING_FACTOR = 1.43
+
+
+def unit_scaling_bound(fan_in: int) -> float:
+    """The half-width of the authors' unit-scaling uniform draw over ``fan_in`` inputs."""
+    return UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in)
 
 
 def critic_seed(seed: int) -> int:
@@ -79,10 +86,10 @@ class Critic(nn.Module):
         elif kind in LINEAR_KINDS:
             self.weight = nn.Parameter(torch.zeros(heads * feature_size, 1))
             if init == "unit-scaling":
-                bound = UNIT_SCALING_FACTOR * (3.0 / feature_size) ** 0.5
                 gen = torch.Generator().manual_seed(int(seed))
                 with torch.no_grad():
-                    self.weight.copy_((torch.rand(heads * feature_size, 1, generator=gen) * 2 - 1) * bound)
+                    self.weight.copy_((torch.rand(self.weight.shape, generator=gen) * 2 - 1)
+                                      * unit_scaling_bound(feature_size))
         else:
             self.register_parameter("weight", None)
 

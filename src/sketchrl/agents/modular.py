@@ -26,7 +26,7 @@ from torch import nn
 from sketchrl.agents.ac_gradient import ac_gradients
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import INITS, AgentConfig
-from sketchrl.agents.critic import UNIT_SCALING_FACTOR, Critic, critic_seed
+from sketchrl.agents.critic import Critic, critic_seed, unit_scaling_bound
 from sketchrl.agents.policy import CategoricalStop
 from sketchrl.agents.sampler_forward import SamplerForward
 from sketchrl.agents.sparse import sparse_linear
@@ -42,8 +42,7 @@ def init_bounds(init: str, fan_in_1: int, fan_in_2: int) -> tuple[float, float, 
     if init == "torch":
         return 1.0 / math.sqrt(fan_in_1), 1.0 / math.sqrt(fan_in_2), 1.0
     if init == "unit-scaling":
-        return (UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in_1),
-                UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in_2), 0.0)
+        return unit_scaling_bound(fan_in_1), unit_scaling_bound(fan_in_2), 0.0
     raise ValueError(f"unknown init {init!r}; choose from {', '.join(INITS)}")
 
 

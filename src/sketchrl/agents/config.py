@@ -19,6 +19,9 @@ INITS = ("torch", "unit-scaling")
 #: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over
 #: choices (Bacon & Precup's code) or the expectation under the epsilon-greedy policy over options
 OC_BASELINES = ("max", "epsilon")
+#: continuous agents: how the torques are kept in [-1, 1]: clipped by the world (none) or squashed by the
+#: policy (tanh, :class:`~sketchrl.agents.policy.TanhGaussianStop`, what ``--update sac`` needs)
+SQUASHES = ("none", "tanh")
 
 
 #: option-critic: the number of options the paper used per world (others: 4)
@@ -58,8 +61,12 @@ class AgentConfig:
     oc_baseline: str = "max"
     #: option-critic: deliberation cost eta (Harb et al. 2018), paid by the critic on every switch
     oc_deliberation_cost: float = 0.0
+    #: continuous agents: one of :data:`SQUASHES`
+    squash: str = "none"
 
     def __post_init__(self) -> None:
+        if self.squash not in SQUASHES:
+            raise ValueError(f"agent config: unknown squash {self.squash!r}; choose from {', '.join(SQUASHES)}")
         if self.oc_baseline not in OC_BASELINES:
             raise ValueError(f"agent config: unknown oc_baseline {self.oc_baseline!r}; choose from {', '.join(OC_BASELINES)}")
         if not self.oc_deliberation_cost >= 0:

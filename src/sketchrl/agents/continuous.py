@@ -25,7 +25,7 @@ from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
 from sketchrl.agents.critic import Critic, critic_seed
 from sketchrl.agents.normaliser import RunningNormaliser
-from sketchrl.agents.policy import GaussianStop
+from sketchrl.agents.policy import GaussianStop, TanhGaussianStop
 
 #: initial log standard deviation of every torque (std 0.61)
 INIT_LOG_STD = -0.5
@@ -70,6 +70,11 @@ def control_count(info: SpecInfo, num_controls: int | None = None) -> int:
     return a
 
 
+def gaussian_head(num_controls: int, config: AgentConfig) -> GaussianStop:
+    """The continuous agents' action distribution: clipped by the world, or tanh-squashed (``config.squash``)."""
+    return TanhGaussianStop(num_controls) if config.squash == "tanh" else GaussianStop(num_controls)
+
+
 class NormalisedInput:
     """The continuous agents' shared input handling: dense features, normalised under ``--obs-norm``."""
 
@@ -107,7 +112,7 @@ class GaussianModularAgent(NormalisedInput, Agent):
     def __init__(self, info: SpecInfo, config: AgentConfig, num_controls: int | None = None):
         super().__init__(info, config)
         self.num_controls = a = control_count(info, num_controls)
-        self.policy_output = GaussianStop(a)
+        self.policy_output = gaussian_head(a, config)
         gen = torch.Generator().manual_seed(int(config.seed))
         self.policies = GaussianSymbolPolicies(info.num_symbols, info.feature_size, config.hidden,
                                                a, config.stop_bias, gen)

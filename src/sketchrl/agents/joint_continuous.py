@@ -18,9 +18,13 @@ import torch
 
 from sketchrl.agents.base import Agent, ObsBatch, SpecInfo
 from sketchrl.agents.config import AgentConfig
-from sketchrl.agents.continuous import GaussianSymbolPolicies, NormalisedInput, control_count
+from sketchrl.agents.continuous import (
+    GaussianSymbolPolicies,
+    NormalisedInput,
+    control_count,
+    gaussian_head,
+)
 from sketchrl.agents.joint import sketch_onehot
-from sketchrl.agents.policy import GaussianStop
 
 
 class GaussianJointAgent(NormalisedInput, Agent):
@@ -32,7 +36,7 @@ class GaussianJointAgent(NormalisedInput, Agent):
     def __init__(self, info: SpecInfo, config: AgentConfig, num_controls: int | None = None):
         super().__init__(info, config)
         self.num_controls = a = control_count(info, num_controls)
-        self.policy_output = GaussianStop(a)
+        self.policy_output = gaussian_head(a, config)
         code = torch.from_numpy(sketch_onehot(info.sketch_table, info.num_symbols))
         self.register_buffer("sketch_code", code, persistent=False)
         self.input_size = info.feature_size + code.shape[1]

@@ -177,3 +177,54 @@ class GaussianStop(PolicyOutput):
 
     def env_action(self, action: np.ndarray) -> dict[str, np.ndarray]:
         return {"control": np.ascontiguousarray(action[:, :-1]), "stop": action[:, -1].astype(np.int64)}
+
+
+class TanhGaussianStop(GaussianStop):
+    """:class:`GaussianStop` with the torques squashed by tanh into (-1, 1) (``--update sac``).
+
+    The control is ``tanh(z)``, ``z ~ N(mu, sigma)``, so the torque limits are part of
+    the distribution instead of a clip in the world, and its log-density is finite and
+    differentiable everywhere (what the soft actor-critic needs)::
+
+        log pi(control) = log N(z; mu, sigma) - sum log(1 - tanh(z)^2)
+
+    :meth:`entropy` is the entropy of z (the squash's part has no closed form);
+    :meth:`rsample` draws reparameterised controls for the learner.
+    """
+
+    #: keeps atanh finite on controls stored as float32 at +-1
+    EDGE = 1.0 - 1e-6
+
+    @staticmethod
+    def squash_log_det(z: torch.Tensor) -> torch.Tensor:
+        """``sum log(1 - tanh(z)^2)`` per row, in the overflow-free form ``2 (log 2 - z - softplus(-2z))``."""
+        return (2.0 * (math.log(2.0) - z - nn.functional.softplus(-2.0 * z))).sum(1)
+
+    def sample(self, params: torch.Tensor, generator: torch.Generator,
+               out: torch.Tensor | None = None) -> torch.Tensor:
+        action = super().sample(params, generator, out)
+        action[:, :-1] = torch.tanh(action[:, :-1])
+        return action
+
+    def greedy(self, params: torch.Tensor) -> torch.Tensor:
+        mean, _, logit = self.split(params)
+        return self.pack(torch.tanh(mean), logit > 0)
+
+    def control_log_prob(self, mean: torch.Tensor, log_std: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``log pi(tanh(z))`` per row for pre-squash values ``z``."""
+        e = (z - mean) * torch.exp(-log_std)
+        return (-0.5 * e * e - log_std - 0.5 * LOG_2PI).sum(1) - self.squash_log_det(z)
+
+    def rsample(self, params: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(control (B, A), log pi(control) (B,))``, differentiable in ``params``."""
+        mean, log_std, _ = self.split(params)
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        z = mean + log_std.exp() * noise
+        return torch.tanh(z), self.control_log_prob(mean, log_std, z)
+
+    def log_prob(self, params: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        mean, log_std, logit = self.split(params)
+        control, stop_f = action[:, :-1], action[:, -1]
+        z = torch.atanh(control.clamp(-self.EDGE, self.EDGE))
+        bern = nn.functional.logsigmoid(torch.where(stop_f > 0, logit, -logit))
+        return bern + (1 - stop_f) * self.control_log_prob(mean, log_std, z)

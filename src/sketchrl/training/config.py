@@ -28,7 +28,7 @@ from sketchrl.agents.config import (
 from sketchrl.training.curriculum import MODES as CURRICULA
 from sketchrl.training.curriculum import SIGNALS as CURRICULUM_SIGNALS
 
-UPDATES = ("ac", "ppo")
+UPDATES = ("ac", "ppo", "sac")
 #: which actions the entropy bonus spans (``--entropy-actions``)
 ENTROPY_ACTIONS = ("all", "moves")
 LOSS_SCALES = ("sum", "mean")
@@ -105,11 +105,17 @@ class TrainConfig:
     grad_clip: float = _f(1.0, "global gradient-norm clip (0 = none)")
     loss_scale: str = _f("mean", "mean: losses divided by the batch's transitions, as the authors' code divides its summed gradient by D before the clip; sum: summed over the batch", choices=LOSS_SCALES)
     batch_transitions: int = _f(2000, "D: transitions (of completed episodes) per update")
-    update: str = _f("ac", "update rule: ac (the paper's actor-critic) or ppo (clipped surrogate + GAE; continuous worlds only)", choices=UPDATES)
+    update: str = _f("ac", "update rule: ac (the paper's actor-critic), ppo (clipped surrogate + GAE; continuous worlds only) or sac (soft actor-critic from a replay, tanh-squashed torques, STOP as its own head; continuous worlds only, docs/cliff.md)", choices=UPDATES)
     gae_lambda: float = _f(0.95, "ppo: lambda of the GAE advantages")
     ppo_epochs: int = _f(4, "ppo: passes over each batch")
     ppo_minibatches: int = _f(4, "ppo: minibatches per pass")
     ppo_clip: float = _f(0.2, "ppo: clip range of the probability ratio")
+    sac_batch: int = _f(256, "sac: transitions per gradient step, drawn with replacement from the replay")
+    sac_replay: int = _f(200_000, "sac: the replay keeps the last this many transitions")
+    sac_utd: float = _f(0.125, "sac: gradient steps per stored transition (the update-to-data ratio)")
+    sac_start: int = _f(10_000, "sac: transitions in the replay before the first gradient step")
+    sac_tau: float = _f(0.005, "sac: Polyak step of the target Q-networks per gradient step")
+    sac_stop_alpha: float = _f(0.05, "sac: the STOP head's fixed entropy temperature (the torques' alpha is tuned to their entropy target)")
     q_batch: int = _f(2000, "off-policy agents (option-critic, q-automaton): transitions per Q-learning step, drawn with replacement from the replay; also the replay's size before the first step (the authors' 2000)")
     q_replay: int = _f(50_000, "off-policy agents: the replay keeps the last this many transitions (the authors' 50k)")
     q_replay_good: int = _f(5_000, "off-policy agents: ... plus the last this many from successful episodes (the authors' 5k)")
@@ -163,7 +169,8 @@ class TrainConfig:
 
         for name in ("hidden", "batch_transitions", "updates_per_round", "episodes", "num_envs",
                      "max_steps", "max_subtask_steps", "threads", "ppo_epochs", "ppo_minibatches",
-                     "q_batch", "q_replay", "q_replay_good", "q_sync", "workers"):
+                     "q_batch", "q_replay", "q_replay_good", "q_sync", "workers", "sac_batch", "sac_replay",
+                     "sac_start"):
             value = getattr(self, name)
             if value is None and name in ("max_steps", "max_subtask_steps"):
                 continue
@@ -204,6 +211,9 @@ class TrainConfig:
         need(self.learner == "torch" or self.critic != "mlp", "learner", "fused has no kernel for --critic mlp (use --learner torch)")
         need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
         need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
+        need(self.sac_utd > 0, "sac_utd", "must be > 0")
+        need(0 < self.sac_tau <= 1, "sac_tau", "must be in (0, 1]")
+        need(self.sac_stop_alpha > 0, "sac_stop_alpha", "must be > 0")
         need(self.options is None or (isinstance(self.options, int) and self.options >= 1), "options",
              "must be an integer >= 1")
         need(self.oc_xi >= 0, "oc_xi", "must be >= 0")
@@ -221,8 +231,8 @@ class TrainConfig:
              f"must be one of {', '.join(ADVANCE_WEIGHTS)}")
         need(self.forced_stop != "authors" or self.max_subtask_steps is None or self.max_subtask_steps >= 2,
              "max_subtask_steps", "must be >= 2 with --forced-stop authors (the cap-th step is the STOP)")
-        need(not (self.sampler == "episodes" and self.update == "ppo"), "sampler",
-             "episodes keeps part of the last episode, which --update ppo's GAE cannot use; use --sampler stream")
+        need(not (self.sampler == "episodes" and self.update in ("ppo", "sac")), "sampler",
+             f"episodes keeps part of the last episode, which --update {self.update} cannot use; use --sampler stream")
         need(self.workers == 1 or self.ray is not None, "workers", "needs --ray (several workers are Ray actors)")
         need(self.workers <= self.num_envs, "workers", f"must be <= --num-envs ({self.num_envs}), each worker steps a share of the copies")
         need(self.ray is None or (isinstance(self.ray, str) and self.ray.strip() != ""), "ray", "must be 'local', 'auto' or a Ray address")
@@ -234,7 +244,8 @@ class TrainConfig:
                            critic_init=self.critic_init, obs_norm=self.obs_norm,
                            seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi,
                            oc_random_terminate=self.oc_random_terminate, oc_baseline=self.oc_baseline,
-                           oc_deliberation_cost=self.oc_deliberation_cost)
+                           oc_deliberation_cost=self.oc_deliberation_cost,
+                           squash="tanh" if self.update == "sac" else "none")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -303,7 +314,8 @@ HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init"),
     "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_initial", "entropy_coef",
                   "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
-                  "ppo_minibatches", "ppo_clip"),
+                  "ppo_minibatches", "ppo_clip", "sac_batch", "sac_replay", "sac_utd", "sac_start", "sac_tau",
+                  "sac_stop_alpha"),
     "curriculum": ("curriculum", "updates_per_round", "l_max_start", "r_good", "weight_floor"),
     "budget and seed": ("episodes", "seed"),
     "output": ("progress", "tensorboard", "threads"),

@@ -283,8 +283,11 @@ LEARNERS: dict[str, type[_OffPolicyLearner]] = {
 
 
 def make_learner(agent: Agent, config: TrainConfig) -> Any:
-    """The learner for ``agent``: its ``update_rule``'s off-policy learner, else the on-policy one."""
+    """The learner for ``agent``: its ``update_rule``'s off-policy learner, else SAC (``--update sac``) or the on-policy one."""
     rule = getattr(agent, "update_rule", "")
+    if not rule and config.update == "sac":
+        from sketchrl.training.sac import SACLearner
+        return SACLearner(agent, config)
     if not rule:
         from sketchrl.training.learner import Learner
         return Learner(agent, config)

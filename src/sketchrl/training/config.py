@@ -78,6 +78,7 @@ class TrainConfig:
     world_file: str | None = _f(None, "a world file (TOML) to use instead of the built-in one")
     agent: str = _f("modular", "agent name (modular, joint, independent, option-critic, q-automaton)")
     tasks: list[str] | None = _f(None, "tasks to train on (default: all tasks of the world)", nargs="+")
+    init_from: str | None = _f(None, "start from the agent's weights (and observation statistics) in this run folder's checkpoint, with a fresh optimiser, curriculum and counters: a new stage of training, e.g. longer paths after the one-segment ones (same world, agent and model settings)")
     hold_out: list[str] | None = _f(None, "tasks never drawn in training (kept for sketchrl zeroshot / adapt), e.g. \"make bed\" \"make axe\"", nargs="+")
     seed: int = _f(0, "seed of every random stream (envs, action sampling, initial weights)")
     # --- model
@@ -311,7 +312,7 @@ def _progress_arg(text: str) -> str:
 #: ``train --help`` groups: title -> the config fields shown under it (fields not listed go to "other")
 HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "world": ("world", "world_file", "tasks", "max_steps", "max_subtask_steps", "num_envs", "sparse"),
-    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init"),
+    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init", "init_from"),
     "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_initial", "entropy_coef",
                   "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
                   "ppo_minibatches", "ppo_clip", "sac_batch", "sac_replay", "sac_utd", "sac_start", "sac_tau",

@@ -201,11 +201,29 @@ class Trainer:
             self.resume_note = runs.check_metrics_for_resume(
                 self.run_dir, self.round, {"updates": self.updates, "episodes": self.episodes})
         else:
+            if config.init_from:
+                self._init_from(Path(config.init_from))
             self._create_run_dir()
         self.logger = MetricsLogger(self.run_dir, tensorboard=config.tensorboard, keep_rows=self.round)
         self._pool: ThreadPoolExecutor | None = None
         self._pending: Future | None = None
         self._wait = 0.0
+
+    def _init_from(self, source: Path) -> None:
+        """Load the agent's weights from ``source``'s checkpoint (``--init-from``); nothing else of it."""
+        state = load_checkpoint(source / runs.CHECKPOINT)
+        theirs = json.loads(state["config"]) if isinstance(state.get("config"), str) else {}
+        for key in ("world", "agent"):
+            if key in theirs and theirs[key] != getattr(self.config, key):
+                raise ValueError(f"--init-from {source}: that run trained {key} {theirs[key]!r}, "
+                                 f"this one asks for {getattr(self.config, key)!r}")
+        try:
+            self.agent.load_state_dict(state["agent"])
+        except RuntimeError as e:
+            first = str(e).strip().splitlines()
+            raise ValueError(f"--init-from {source}: its agent does not fit this run's model settings "
+                             f"(--hidden, --critic, --obs-norm, ...): {first[1].strip() if len(first) > 1 else e}"
+                             ) from None
 
     def _new_curriculum(self) -> Curriculum:
         return build_curriculum(self.config, self.env, self.train_idx)

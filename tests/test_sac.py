@@ -12,7 +12,7 @@ import torch
 
 from sketchrl.agents.policy import TanhGaussianStop
 from sketchrl.training.config import TrainConfig
-from sketchrl.training.sac import hybrid_soft_value, polyak
+from sketchrl.training.sac import fold_forced_steps, hybrid_soft_value, polyak
 
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -75,6 +75,19 @@ def test_the_stop_heads_optimum_is_the_soft_argmax(q_stop, soft_control, stop_al
     assert logit.item() == pytest.approx(best, abs=1e-2)
 
 
+def test_a_forced_stop_is_folded_into_the_chosen_step_before_it():
+    # episode A: rows 0-2, row 2 a forced final STOP; episode B: rows 3-6, row 4 a forced STOP mid-episode
+    lengths = np.array([3, 4])
+    reward = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0], np.float32)
+    forced = np.array([False, False, True, False, True, False, False])
+    rows, nxt, r, discount, terminal = fold_forced_steps(lengths, reward, forced, 0.5)
+    assert rows.tolist() == [0, 1, 3, 5, 6]
+    assert nxt.tolist() == [1, 2, 5, 6, 6]
+    assert r.tolist() == [1.0, 2.0 + 0.5 * 3.0, 4.0 + 0.5 * 5.0, 6.0, 7.0]
+    assert discount.tolist() == [0.5, 0.25, 0.25, 0.5, 0.5]
+    assert terminal.tolist() == [False, True, False, False, True]
+
+
 def test_polyak_moves_the_target_by_tau():
     online, target = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
     with torch.no_grad():
@@ -113,8 +126,9 @@ def test_sac_trains_the_subpolicies_and_stores_only_chosen_steps(tmp_path):
     trainer.sampler.restart(0)
     batch = trainer.sampler.sample(trainer.agent, 120)
     stored = learner.store(batch)
-    assert stored == int(batch.actor_mask.sum()) < batch.num_transitions  # a forced STOP (cap 20) is left out
-    assert learner.replay.cols["terminal"][:stored].sum() <= batch.num_episodes
+    assert stored == int(batch.actor_mask.sum()) < batch.num_transitions  # a forced STOP (cap 20) is folded in
+    assert learner.replay.cols["terminal"][:stored].sum() == batch.num_episodes  # one terminal per episode
+    assert set(learner.replay.cols["discount"][:stored].tolist()) == {np.float32(0.99), np.float32(0.99 ** 2)}
     learner.replay = type(learner.replay)(learner.replay.capacity)
     rows = trainer.train()
     assert rows[-1]["episodes"] >= 12 and learner.steps > 0
@@ -159,7 +173,8 @@ def test_sac_learns_to_stop_where_stopping_pays(tmp_path):
     learner.replay.add({"features": features, "next_features": features, "task": np.zeros(n, np.int64),
                         "symbol": np.zeros(n, np.int64), "next_symbol": np.zeros(n, np.int64),
                         "control": rng.uniform(-0.9, 0.9, (n, learner.num_controls)).astype(np.float32),
-                        "stop": stop, "reward": reward, "terminal": np.ones(n, bool)})
+                        "stop": stop, "reward": reward, "discount": np.full(n, 0.99, np.float32),
+                        "terminal": np.ones(n, bool)})
     for _ in range(400):
         learner.gradient_step()
     probe = np.zeros((2, f), np.float32)

@@ -19,18 +19,22 @@ stopping is worth more, with a margin of ``alpha_s``.
 
 Per transition ``(s, k, a, r, s', k')`` (k: the sketch symbol; after a STOP,
 s' = s with the next symbol), the critics regress on
-``r + gamma (1 - terminal) V_target(s', k')``, V_target from the target Q's
+``r + discount (1 - terminal) V_target(s', k')`` (discount gamma, or gamma^2 below), V_target from the target Q's
 ``min`` and a fresh draw of the current policy at s'. The actor minimises
 ``alpha log pi(u|s) - min Q(s, u)`` (reparameterised) and ``-V`` in the STOP
 logit; alpha minimises ``-log alpha (log pi(u|s) - A)``. Adam at ``--lr`` for
 all three.
 
-Transitions: every step of each batch's completed episodes, except steps
-whose STOP was forced by the subtask cap (the agent did not choose them, and
-a forced final STOP pays differently from a chosen one); the step before one
-bootstraps from the forced step's state as if the policy chose there. An
-episode's last stored step is terminal, truncation included (one-segment
-episodes end by a STOP, chosen or forced, long before the 600-step cap).
+Transitions: every step the agent chose. A step whose STOP was forced by the
+subtask cap is not the agent's choice, so it is folded into the chosen step
+before it, a two-step transition (:func:`fold_forced_steps`): reward
+``r_t + gamma r_forced``, discount ``gamma^2``, next state the one after the
+forced STOP, terminal if that STOP ended the episode. Bootstrapping from the
+capped state as if the policy chose there would value standing still until
+the cap at ``alive / (1 - gamma)`` when the forced final STOP in fact ends the
+episode (a one-segment path's cap pays 0): the learner would prefer standing
+to walking. An episode's last transition is terminal, the 600-step
+truncation included (a subtask cap ends every episode long before it).
 Features are stored raw and normalised with the agent's current statistics
 when drawn (``--obs-norm``).
 
@@ -60,7 +64,7 @@ from sketchrl.threads import pin_threads
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.learner import NonFiniteError
 from sketchrl.training.optim import clip_grad_norm
-from sketchrl.training.qlearning import Ring, episode_rows, q_target
+from sketchrl.training.qlearning import Ring, episode_rows
 from sketchrl.training.sampler import Batch
 
 #: the stream key of the SAC learner's generator (Q-network init, replay draws, reparameterised noise)
@@ -80,6 +84,30 @@ def hybrid_soft_value(stop_logit: torch.Tensor, q_stop: torch.Tensor, soft_contr
     log_p = nn.functional.logsigmoid(stop_logit)
     log_q = nn.functional.logsigmoid(-stop_logit)
     return p * (q_stop - stop_alpha * log_p) + (1 - p) * (soft_control - stop_alpha * log_q)
+
+
+def fold_forced_steps(lengths: np.ndarray, reward: np.ndarray, forced: np.ndarray, gamma: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The chosen steps of consecutive episodes as transitions, forced STOPs folded in.
+
+    ``lengths`` per episode; ``reward`` and ``forced`` per step. Returns, per
+    chosen step (in order): ``(row, next_row, reward, discount, terminal)``;
+    ``next_row`` is the row of the next state (any row where terminal). A chosen
+    step followed by a forced one takes its reward times gamma, discount gamma^2,
+    and the state after it.
+    """
+    nxt, last, _ = episode_rows(lengths, np.zeros(len(lengths)))
+    chosen = np.flatnonzero(~forced)
+    step_next = nxt[chosen]
+    fold = forced[step_next] & ~last[chosen]
+    r = reward[chosen].astype(np.float64)
+    r[fold] += gamma * reward[step_next[fold]]
+    terminal = last[chosen].copy()
+    terminal[fold] = last[step_next[fold]]
+    next_row = step_next.copy()
+    next_row[fold] = nxt[step_next[fold]]
+    discount = np.where(fold, gamma * gamma, gamma)
+    return chosen, next_row, r.astype(np.float32), discount.astype(np.float32), terminal
 
 
 def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
@@ -159,18 +187,18 @@ class SACLearner:
     # --- replay ------------------------------------------------------------
     def store(self, batch: Batch) -> int:
         """Add the batch's chosen steps to the replay; returns how many."""
-        nxt, last, _ = episode_rows(batch.episode_length, batch.episode_reward)
-        keep = batch.actor_mask.numpy()
+        rows, nxt, reward, discount, terminal = fold_forced_steps(
+            batch.episode_length, batch.reward.numpy(), ~batch.actor_mask.numpy(), self.gamma)
         features = batch.obs.dense_features(self.agent.info.feature_size).numpy()
-        action = batch.action.numpy()
-        cols = {"features": features, "next_features": features[nxt],
-                "task": batch.obs.task.numpy().astype(np.int64), "symbol": batch.obs.symbol.numpy().astype(np.int64),
-                "next_symbol": batch.obs.symbol.numpy()[nxt].astype(np.int64),
-                "control": action[:, :-1].astype(np.float32), "stop": action[:, -1].astype(np.float32),
-                "reward": batch.reward.numpy().astype(np.float32), "terminal": last}
-        cols = {k: np.ascontiguousarray(v[keep]) for k, v in cols.items()}
-        self.replay.add(cols)
-        return int(keep.sum())
+        action = batch.action.numpy()[rows]
+        symbol = batch.obs.symbol.numpy().astype(np.int64)
+        cols = {"features": features[rows], "next_features": features[nxt],
+                "task": batch.obs.task.numpy().astype(np.int64)[rows], "symbol": symbol[rows],
+                "next_symbol": symbol[nxt], "control": action[:, :-1].astype(np.float32),
+                "stop": action[:, -1].astype(np.float32), "reward": reward, "discount": discount,
+                "terminal": terminal}
+        self.replay.add({k: np.ascontiguousarray(v) for k, v in cols.items()})
+        return len(rows)
 
     def _obs(self, cols: dict[str, np.ndarray], prefix: str = "") -> ObsBatch:
         return ObsBatch(torch.from_numpy(cols["task"]), torch.from_numpy(cols[prefix + "symbol"]),
@@ -215,8 +243,8 @@ class SACLearner:
                                        torch.cat([self.q.action_input(nu, torch.zeros(n)), stop_action]))
             nq_u, nq_stop = both[:n], both[n:]
             v_next = hybrid_soft_value(head.split(nparams)[2], nq_stop, nq_u - alpha * nlogp, stop_alpha)
-            target = q_target(torch.from_numpy(cols["reward"]), torch.from_numpy(~cols["terminal"]), v_next,
-                              self.gamma)
+            nonterminal = torch.from_numpy(~cols["terminal"]).to(v_next.dtype)
+            target = torch.from_numpy(cols["reward"]) + torch.from_numpy(cols["discount"]) * nonterminal * v_next
         q1, q2 = self.q(state, self.q.action_input(torch.from_numpy(cols["control"]),
                                                    torch.from_numpy(cols["stop"])))
         critic = ((q1 - target) ** 2).mean() + ((q2 - target) ** 2).mean()

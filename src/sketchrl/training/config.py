@@ -49,12 +49,13 @@ PROGRESS_MODES = ("auto", "bar", "lines", "off")
 #: named settings presets (``sketchrl train --preset NAME``): field -> value. A preset fills these
 #: fields; flags given beside it override them; the run's config.json records the resulting
 #: values and the preset's name. ``paper`` is the defaults; ``robust`` adds a patience cap with a
-#: floor to the curriculum's advance rule and restarts a run whose first round collapses
-#: (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's synchronous
+#: floor to the curriculum's advance rule, restarts a run whose first round collapses and flattens
+#: the task weights (floor 0.25) (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's synchronous
 #: update with the fused kernels (equal to float32 rounding; docs/experiments.md, "Faster runs").
 SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3},
+    "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3,
+               "weight_floor": 0.25},
     "fast": {"sampler_forward": "fused", "learner": "fused"},
 }
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from sketchrl.experiments import authors_runs, figures, reference, tables
 from sketchrl.training.config import SETTINGS_PRESETS
-from sketchrl.training.runs import Run
+from sketchrl.training.runs import DEFAULTS, Run
 
 ABLATIONS = {
     "critic": "Critic ablation, craft (Figure 5a)",
@@ -84,7 +84,9 @@ def ablation_runs(runs: Sequence[Run], field_name: str) -> list[Run]:
 def settings_label(run: Run) -> str:
     """The run's agent and its settings apart from the seed: ``modular, paper`` or ``modular, preset robust``.
 
-    A preset's own values are folded into its name; settings given beside it are listed after it.
+    A preset's own values are folded into its name; settings given beside it are listed after it,
+    and so is any of the preset's fields the run holds at another value (a run made before the
+    preset gained that field, or with it overridden back to the default).
     """
     dev = run.deviations()
     name = dev.pop("preset", None)
@@ -92,6 +94,10 @@ def settings_label(run: Run) -> str:
     if name is not None:
         own = SETTINGS_PRESETS.get(str(name), {})
         dev = {k: v for k, v in dev.items() if not (k in own and own[k] == v)}
+        for key, value in own.items():
+            held = run.config.get(key, DEFAULTS.get(key, value))
+            if key not in dev and held != value:
+                dev[key] = held
         if own:  # the empty preset (paper) is the defaults: its runs join the paper group
             parts.append(f"preset {name}")
     parts += [f"{k}={v}" for k, v in dev.items()]

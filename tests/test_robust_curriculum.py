@@ -176,3 +176,17 @@ def first_divergence(run_dir: Path, **options) -> tuple[int, int] | None:
 def test_patience_15_on_the_committed_runs_fires_where_the_offline_study_found(name, expect):
     # docs/robust.md: the stalled craft runs would have opened get gem by round 28-36 (1.4-2.2 M episodes)
     assert first_divergence(PAPER_RUNS / name, advance_patience=15, advance_floor=0.6) == expect
+
+
+def test_the_robust_weight_floor_gives_a_learned_task_its_known_share():
+    """Rewards 0.9 and 0.0: weights (1 - r) + floor, 0.11 : 1.01 at the paper's floor, 0.35 : 1.25 at 0.25."""
+    from sketchrl.training.config import SETTINGS_PRESETS
+    shares = {}
+    for floor in (0.01, SETTINGS_PRESETS["robust"]["weight_floor"]):
+        c = Curriculum("weight", [1, 1], weight_floor=floor)
+        c.end_round(np.array([0.9, 0.0]))
+        _, w = c.weights()
+        shares[floor] = w[0] / w.sum()
+    assert shares[0.01] == pytest.approx(0.11 / 1.12)
+    assert shares[0.25] == pytest.approx(0.35 / 1.60)
+    assert shares[0.25] > 2 * shares[0.01]

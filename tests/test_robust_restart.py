@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from sketchrl.rng import stream_seed
 from sketchrl.training import runs
-from sketchrl.training.trainer import RoundStats, Trainer, _seed_int, build_agent_for, resume
+from sketchrl.training.trainer import RoundStats, Trainer, build_agent_for, resume
 from training_toy import stable, toy_configs
 
 
@@ -47,7 +48,7 @@ def test_a_restart_draws_fresh_weights_optimiser_and_curriculum_and_keeps_the_ep
     row = t._round(None)
     assert row["restart"] == 1 and t.restarts == 1 and t.attempt_rounds == 0
     assert t.episodes == row["episodes"] > 0 and t.round == 1
-    fresh = build_agent_for(dataclasses.replace(cfg, seed=_seed_int(cfg.seed, 2, 1)), t.env)
+    fresh = build_agent_for(dataclasses.replace(cfg, seed=stream_seed(cfg.seed, 2, 1)), t.env)
     for p, q in zip(t.agent.parameters(), fresh.parameters(), strict=True):
         assert torch.equal(p, q)
     initial = build_agent_for(cfg, t.env)  # the run's first weights differ from the restart's

@@ -14,6 +14,12 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
+
+def stream_seed(*parts: int) -> int:
+    """A non-negative 63-bit seed derived from integer parts (e.g. the run seed and a stream key)."""
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)

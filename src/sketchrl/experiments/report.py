@@ -93,10 +93,11 @@ def settings_label(run: Run) -> str:
     parts = []
     if name is not None:
         own = SETTINGS_PRESETS.get(str(name), {})
-        dev = {k: v for k, v in dev.items() if not (k in own and own[k] == v)}
         for key, value in own.items():
             held = run.config.get(key, DEFAULTS.get(key, value))
-            if key not in dev and held != value:
+            if held == value:
+                dev.pop(key, None)
+            else:
                 dev[key] = held
         if own:  # the empty preset (paper) is the defaults: its runs join the paper group
             parts.append(f"preset {name}")

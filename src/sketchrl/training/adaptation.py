@@ -58,6 +58,7 @@ from sketchrl.agents.controller import (
     q_step,
     sync_target,
 )
+from sketchrl.rng import stream_seed
 from sketchrl.threads import pin_threads
 from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
@@ -148,10 +149,6 @@ def from_scratch_config(source: TrainConfig, tasks: list[str], episodes: int, se
     return cfg.validate()
 
 
-def _seed_int(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> np.uint64(1))
-
-
 # --- the adaptation trainer -------------------------------------------------------
 class AdaptationTrainer:
     """A Q-learning controller over a trained run's skills, learning tasks without a sketch."""
@@ -186,8 +183,8 @@ class AdaptationTrainer:
         sync_target(self.q, self.target_q)
         self.q_optimizer = torch.optim.RMSprop(self.q.parameters(), lr=self.settings.lr, alpha=0.9, eps=1e-5)
         self.replay = DecisionReplay(f, self.settings)
-        self.generator = torch.Generator().manual_seed(_seed_int(config.seed, 11))
-        self.rng = np.random.default_rng(_seed_int(config.seed, 12))
+        self.generator = torch.Generator().manual_seed(stream_seed(config.seed, 11))
+        self.rng = np.random.default_rng(stream_seed(config.seed, 12))
         self.round = self.updates = self.episodes = self.transitions = self.q_steps = 0
         self.wall_seconds = 0.0
         #: evaluation mode: greedy controller, no replay writes

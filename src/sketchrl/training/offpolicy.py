@@ -31,6 +31,7 @@ from sketchrl.agents.base import Agent
 from sketchrl.agents.option_critic import OptionCriticAgent
 from sketchrl.agents.policy import CategoricalStop
 from sketchrl.agents.q_automaton import QAutomatonAgent
+from sketchrl.rng import stream_seed
 from sketchrl.threads import pin_threads
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.optim import LazyRMSprop, clip_grad_norm
@@ -46,10 +47,6 @@ from sketchrl.training.sampler import Batch
 
 #: the stream key of the replay's sampling generator (with the run seed)
 REPLAY_STREAM = 11
-
-
-def _seed(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
 def _rmsprop(params: list[torch.Tensor], config: TrainConfig) -> LazyRMSprop:
@@ -80,7 +77,7 @@ class _OffPolicyLearner:
         settings = QSettings(capacity=config.q_replay, good_capacity=config.q_replay_good, batch=config.q_batch,
                              min_size=config.q_batch, sync_every=config.q_sync)
         self.q = QLearning(q_module, settings, _rmsprop(list(q_module.parameters()), config),
-                           _seed(config.seed, REPLAY_STREAM))
+                           stream_seed(config.seed, REPLAY_STREAM))
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
         agent.epsilon.fill_(self.q.epsilon)
 
@@ -285,10 +282,10 @@ LEARNERS: dict[str, type[_OffPolicyLearner]] = {
 def make_learner(agent: Agent, config: TrainConfig) -> Any:
     """The learner for ``agent``: its ``update_rule``'s off-policy learner, else SAC (``--update sac``) or the on-policy one."""
     rule = getattr(agent, "update_rule", "")
-    if not rule and config.update == "sac":
-        from sketchrl.training.sac import SACLearner
-        return SACLearner(agent, config)
     if not rule:
+        if config.update == "sac":
+            from sketchrl.training.sac import SACLearner
+            return SACLearner(agent, config)
         from sketchrl.training.learner import Learner
         return Learner(agent, config)
     if rule not in LEARNERS:

@@ -53,9 +53,10 @@ import numpy as np
 import torch
 
 from sketchrl.agents.base import Agent, ObsBatch
+from sketchrl.rng import stream_seed
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.sampler import Batch, LockstepSampler, Timers
-from sketchrl.training.trainer import _seed_int, agent_class_for, build_agent_for, build_env
+from sketchrl.training.trainer import agent_class_for, build_agent_for, build_env
 
 #: Ray restarts a dead worker's process this many times before the sampler makes a new actor
 MAX_RESTARTS = 4
@@ -111,12 +112,12 @@ def worker_seed(seed: int, worker: int, incarnation: int = 0) -> int:
     """The seed of worker ``worker``'s env streams (the run seed for worker 0's first incarnation)."""
     if worker == 0 and incarnation == 0:
         return int(seed)
-    return _seed_int(seed, 2, worker, incarnation)
+    return stream_seed(seed, 2, worker, incarnation)
 
 
 def worker_generator_seed(seed: int, worker: int) -> int:
     """The seed of worker ``worker``'s action stream (worker 0 uses the trainer's generator)."""
-    return _seed_int(seed, 3, worker)
+    return stream_seed(seed, 3, worker)
 
 
 class _TrackingSampler(LockstepSampler):

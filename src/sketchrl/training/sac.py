@@ -60,6 +60,7 @@ from torch import nn
 from sketchrl.agents.base import Agent, ObsBatch
 from sketchrl.agents.policy import TanhGaussianStop
 from sketchrl.agents.soft_q import TwinSoftQ
+from sketchrl.rng import stream_seed
 from sketchrl.threads import pin_threads
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.learner import NonFiniteError
@@ -117,10 +118,6 @@ def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
             t.mul_(1 - tau).add_(o, alpha=tau)
 
 
-def _seed(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> np.uint64(1))
-
-
 class _SACState:
     """``learner.optimizer`` of :class:`SACLearner`: all of its state as one dict."""
 
@@ -161,7 +158,7 @@ class SACLearner:
         self.head: TanhGaussianStop = agent.policy_output
         info = agent.info
         self.num_controls = self.head.num_controls
-        self.generator = torch.Generator().manual_seed(_seed(config.seed, SAC_STREAM))
+        self.generator = torch.Generator().manual_seed(stream_seed(config.seed, SAC_STREAM))
         self.q = TwinSoftQ(info.feature_size, info.num_symbols, info.num_tasks, self.num_controls, self.generator)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(INITIAL_ALPHA), requires_grad=True)
@@ -255,7 +252,7 @@ class SACLearner:
         params = agent.forward_policy(obs)
         u, logp = head.rsample(params, self.generator)
         self.q.requires_grad_(False)
-        q_u = self.q.min_q(state.detach(), self.q.action_input(u, torch.zeros(n)))
+        q_u = self.q.min_q(state, self.q.action_input(u, torch.zeros(n)))
         with torch.no_grad():
             q_stop = self.q.min_q(state, stop_action)
         self.q.requires_grad_(True)

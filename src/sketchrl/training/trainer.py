@@ -54,6 +54,7 @@ import torch
 from sketchrl.agents.base import Agent, SpecInfo
 from sketchrl.agents.registry import agent_class
 from sketchrl.env import make_sketch_env
+from sketchrl.rng import stream_seed
 from sketchrl.sketch import SketchVecEnv
 from sketchrl.threads import pin_threads
 from sketchrl.training import runs
@@ -154,10 +155,6 @@ def default_run_dir(config: TrainConfig, root: Path | str = "runs") -> Path:
     return Path(root) / f"{config.world}__{config.agent}__{config.seed}__{stamp}"
 
 
-def _seed_int(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> np.uint64(1))
-
-
 class Trainer:
     """Trains one agent in one run folder; :meth:`train` runs to the episode budget."""
 
@@ -174,7 +171,7 @@ class Trainer:
         self.agent = build_agent_for(config, self.env)
         self.learner = make_learner(self.agent, config)
         self.curriculum = self._new_curriculum()
-        self.generator = torch.Generator().manual_seed(_seed_int(config.seed, 1))
+        self.generator = torch.Generator().manual_seed(stream_seed(config.seed, 1))
         self.sampler = make_sampler(config, self.env, self.generator, sparse=config.sparse and cls.accepts_sparse)
         self.round = 0
         self.updates = 0
@@ -471,7 +468,7 @@ class Trainer:
         """Fresh initial weights from the stream ``(seed, 2, restarts)``, a fresh optimiser and curriculum."""
         cfg = self.config
         self.restarts += 1
-        agent_cfg = dataclasses.replace(cfg.agent_config(), seed=_seed_int(cfg.seed, 2, self.restarts))
+        agent_cfg = dataclasses.replace(cfg.agent_config(), seed=stream_seed(cfg.seed, 2, self.restarts))
         fresh = agent_class_for(cfg)(SpecInfo.from_env(self.env), agent_cfg)
         self.agent.load_state_dict(fresh.state_dict())
         self.learner = make_learner(self.agent, cfg)

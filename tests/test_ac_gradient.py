@@ -56,8 +56,10 @@ def test_fused_losses_and_gradients_equal_autograd(critic, moves, world, agent_c
     coefs = dict(scale=1.0 / len(obs), entropy_coef=0.05, critic_coef=0.7, moves=moves)
     want_losses, want = autograd(agent, obs, action, returns, mask, **coefs)
     losses, grads = agent.ac_gradients(obs, action, returns, mask, **coefs)
+    # Both sides sum ~400 float32 terms in different orders (torch's order even varies with buffer alignment
+    # between processes): the rounding bound is n * eps ~ 2.4e-5 of the sum, so 1e-5 failed now and then.
     for key in want_losses:
-        assert losses[key] == pytest.approx(want_losses[key], rel=1e-5, abs=1e-5), key
+        assert losses[key] == pytest.approx(want_losses[key], rel=5e-5, abs=1e-5), key
     assert set(grads) == {p for p in agent.parameters()}
     for p, g in grads.items():
         dense = g.to_dense() if g.is_sparse else g

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -22,7 +23,7 @@ ADAPT_SMALL = ["--episodes", "60", "--num-envs", "16", "--batch-transitions", "2
 def held_out_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("gen")
     out = {}
-    for agent in ("modular", "joint", "independent"):
+    for agent in ("modular", "joint", "independent", "option-critic"):
         out[agent] = root / agent
         assert main(["train", "--world", "craft", "--agent", agent, "--seed", "1", "--out", str(out[agent]),
                      *HOLD, *SMALL]) == 0
@@ -74,6 +75,7 @@ def test_adapt_independent_learns_from_scratch_and_joint_is_refused(held_out_run
     assert main(["adapt", str(run), "--episodes", "100", "--progress", "false", "--tensorboard", "false"]) == 0
     config = runs.read_config(run / ad.ADAPT_DIR)
     assert config.tasks == ["make bed", "make axe"] and config.hold_out is None and config.agent == "independent"
+    assert config.init_from is None  # from scratch
     summary = capsys.readouterr().out.split("adaptation episodes")[-1]
     assert "make bed" in summary and "make plank" not in summary
     from sketchrl.experiments.tables import adaptation_reward
@@ -103,3 +105,23 @@ def test_inspect_writes_figures_and_a_summary(held_out_runs, capsys, tmp_path):
     assert main(["inspect", str(held_out_runs["modular"]), "--symbol", "fly"]) == 2
     assert "unknown symbol" in capsys.readouterr().err
     assert main(["inspect", str(held_out_runs["independent"]), "--all"]) == 2
+
+
+def test_adapt_option_critic_retrains_from_its_options(held_out_runs, capsys, tmp_path):
+    from sketchrl.training.trainer import Trainer
+    run = held_out_runs["option-critic"]
+    source = runs.read_config(run)
+    config = ad.retrain_config(source, run, ["make bed"], 100)
+    assert config.init_from == str(run) and config.tasks == ["make bed"] and config.hold_out is None
+    trained = runs.load_checkpoint(run / runs.CHECKPOINT)["agent"]
+    start = Trainer(config, tmp_path / "adapt").agent.state_dict()
+    assert set(start) == set(trained)
+    for key, value in trained.items():  # every weight (options, terminations, Q over options) is the run's
+        assert torch.equal(start[key], value), key
+    fresh = Trainer(dataclasses.replace(config, init_from=None), tmp_path / "fresh").agent.state_dict()
+    assert any(not torch.equal(fresh[key], value) for key, value in trained.items())  # the run did learn
+    assert main(["adapt", str(run), "--episodes", "100", "--progress", "false", "--tensorboard", "false"]) == 0
+    assert "from the run's weights" in capsys.readouterr().out
+    adapted = runs.read_config(run / ad.ADAPT_DIR)
+    assert adapted.agent == "option-critic" and adapted.init_from == str(run)
+    assert adapted.tasks == ["make bed", "make axe"]

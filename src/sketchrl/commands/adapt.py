@@ -2,8 +2,10 @@
 
 Modular runs: a Q-learning controller picks which learnt subpolicy runs next
 (or ends the episode) and the subpolicies keep training
-(:mod:`sketchrl.training.adaptation`). Independent runs: the tasks are learnt
-from scratch by the trainer, with the run's settings. The adaptation gets its
+(:mod:`sketchrl.training.adaptation`). Option-critic runs: the trainer learns
+the tasks with the run's settings, starting from its options. Independent
+runs: the tasks are learnt from scratch by the trainer, with the run's
+settings. The adaptation gets its
 own folder (default ``RUN/adapt``) with metrics, TensorBoard and a checkpoint
 every round; ``--resume`` continues it exactly.
 """
@@ -25,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the adaptation folder from its checkpoint "
                         "(only --episodes, --threads, --progress may change)")
     parser.add_argument("--evaluate", type=int, metavar="N", default=None,
-                        help="instead of training: run the adaptation folder's controller greedily (no learning; a from-scratch run: its policies, sampled) "
+                        help="instead of training: run the adaptation folder's controller greedily (no learning; a retrained run, option-critic or independent: its policies as in training) "
                              "for N episodes per task, write its eval.json")
     parser.add_argument("--seed", type=int, default=0, help="seed of the adaptation's random streams (default: 0)")
     parser.add_argument("--num-envs", type=int, default=100, help="environment copies stepped together (default: 100)")
@@ -38,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch / numba threads (default: 1)")
     parser.add_argument("--progress", type=_bool, default=True, metavar="BOOL", help="show a progress bar (default: true)")
     parser.add_argument("--tensorboard", type=_bool, default=True, metavar="BOOL", help="write tb/ (default: true)")
+
+
+def _how(agent: str) -> str:
+    from sketchrl.training.adaptation import RETRAINED
+    return "from the run's weights" if RETRAINED[agent] else "from scratch"
 
 
 def _bool(text: str) -> bool:
@@ -57,17 +64,17 @@ def run(args: argparse.Namespace) -> int:
         tasks = args.tasks or source.hold_out
         if not tasks and not args.resume:
             raise ValueError(f"{args.run}: the run held no task out and --tasks was not given")
-        if source.agent in ad.FROM_SCRATCH and args.evaluate is not None:
+        if source.agent in ad.RETRAINED and args.evaluate is not None:
             from sketchrl.training.evaluate import evaluate, format_table, load_run
-            loaded = load_run(out)  # the from-scratch run is a training run folder
+            loaded = load_run(out)  # the retrained run is a training run folder
             learnt = loaded.config.tasks or list(tasks)
             result = evaluate(loaded, learnt, args.evaluate)
-            print(f"{out}: {source.agent} agent learnt from scratch, {int(loaded.state['counters']['episodes'])} "
+            print(f"{out}: {source.agent} agent retrained {_how(source.agent)}, {int(loaded.state['counters']['episodes'])} "
                   f"episodes; {args.evaluate} sampled episodes per task")
             print(format_table(result))
             print(f"wrote {runs.write_eval(out, result, out=out / 'eval.json')}")
             return 0
-        if source.agent in ad.FROM_SCRATCH:
+        if source.agent in ad.RETRAINED:
             if args.resume:
                 overrides = {k: v for k, v in (("episodes", args.episodes), ("threads", args.threads),
                                                ("progress", args.progress)) if v is not None}
@@ -76,18 +83,19 @@ def run(args: argparse.Namespace) -> int:
                 if "episodes" in overrides:
                     tr.save_config(config, out)
             else:
-                config = ad.from_scratch_config(source, list(tasks), args.episodes or ad.AdaptConfig.episodes, args.seed)
+                config = ad.retrain_config(source, args.run, list(tasks), args.episodes or ad.AdaptConfig.episodes,
+                                           args.seed)
                 config = dataclasses.replace(config, threads=args.threads, progress=args.progress,
                                              tensorboard=args.tensorboard)
                 t = tr.Trainer(config, out)
-            print(f"{args.run}: {source.agent} agent: learning {', '.join(config.tasks or [])} from scratch in {out}",
-                  flush=True)
+            print(f"{args.run}: {source.agent} agent: learning {', '.join(config.tasks or [])} {_how(source.agent)} "
+                  f"in {out}", flush=True)
             t.train()
             print(ad.adaptation_summary(out))
             return 0
         if source.agent not in ad.SKILL_SETS:
             raise ValueError(f"the {source.agent} agent has no adaptation (Table 1's '-'): it has no skills to "
-                             f"sequence; agents that adapt: {', '.join((*ad.SKILL_SETS, *ad.FROM_SCRATCH))}")
+                             f"sequence; agents that adapt: {', '.join((*ad.SKILL_SETS, *ad.RETRAINED))}")
         if args.evaluate is not None:
             config = ad.AdaptConfig.load(out / ad.ADAPT_CONFIG)
             config.threads, config.progress, config.tensorboard = args.threads, False, False

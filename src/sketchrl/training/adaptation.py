@@ -9,14 +9,20 @@
   chosen skill acts until its STOP (or the subtask cap forces one). The
   skills keep training with the run's actor-critic on the episodes' returns
   (``--train-skills false`` freezes them). :class:`AdaptationTrainer`.
+* **option-critic**: adapts with its options, as the paper's baseline: the
+  trainer learns the new tasks with the agent's own algorithm, starting from
+  the run's weights (``--init-from``: the options, their terminations and
+  the trained tasks' Q over options); each new task's Q over options starts
+  untrained, since no episode of it was ever drawn (:func:`retrain_config`).
+  The options keep training, like the modular agent's skills.
 * **independent**: there is nothing to reuse; the new tasks are learnt from
-  scratch by the trainer (:func:`from_scratch_config`), the paper's 0.01.
+  scratch by the trainer (:func:`retrain_config`), the paper's 0.01.
 * **joint**: no adaptation in the paper (Table 1's "-"); refused.
 
-Option-critic hook: an agent whose learned options end themselves with STOP
-adapts by adding one line to :data:`SKILL_SETS` -- a function returning its
-:class:`SkillSet` (each skill's name and the ``ObsBatch.symbol`` row the
-agent reads for it). Nothing else changes.
+Another agent whose learned skills end themselves with STOP adapts through
+the controller by adding one line to :data:`SKILL_SETS` -- a function
+returning its :class:`SkillSet` (each skill's name and the
+``ObsBatch.symbol`` row the agent reads for it). Nothing else changes.
 
 The adaptation folder (default ``RUN/adapt``) holds ``adapt.json`` (the
 :class:`AdaptConfig`), ``metrics.jsonl`` (:class:`~sketchrl.training.runs.MetricsRow`
@@ -90,10 +96,10 @@ def symbol_skills(agent: Agent, info: SpecInfo) -> SkillSet:
     return SkillSet(tuple(info.symbol_names), np.arange(info.num_symbols, dtype=np.int64))
 
 
-#: agent name -> its skills; option-critic: add ``"option_critic": <its options as a SkillSet>``
+#: agent name -> its skills, sequenced by the Q-learning controller
 SKILL_SETS: dict[str, Callable[[Agent, SpecInfo], SkillSet]] = {"modular": symbol_skills}
-#: agents that adapt by learning the new tasks from scratch
-FROM_SCRATCH = ("independent",)
+#: agents that adapt by training on the new tasks with the trainer -> whether they start from the run's weights
+RETRAINED: dict[str, bool] = {"independent": False, "option-critic": True}
 
 
 # --- configuration -----------------------------------------------------------------
@@ -141,9 +147,15 @@ class AdaptConfig:
         return cls(**data).validate()
 
 
-def from_scratch_config(source: TrainConfig, tasks: list[str], episodes: int, seed: int | None = None) -> TrainConfig:
-    """The training config that learns ``tasks`` from scratch with the source run's agent and settings."""
-    cfg = dataclasses.replace(source, tasks=list(tasks), hold_out=None, episodes=int(episodes))
+def retrain_config(source: TrainConfig, source_dir: Path | str, tasks: list[str], episodes: int,
+                   seed: int | None = None) -> TrainConfig:
+    """The training config that learns ``tasks`` with the source run's agent and settings: from the weights in
+    ``source_dir`` for the agents :data:`RETRAINED` marks (option-critic's options), from scratch for the others."""
+    if source.agent not in RETRAINED:
+        raise ValueError(f"adapt: the {source.agent!r} agent is not retrained to adapt "
+                         f"(retrained: {', '.join(RETRAINED)})")
+    init_from = str(source_dir) if RETRAINED[source.agent] else None
+    cfg = dataclasses.replace(source, tasks=list(tasks), hold_out=None, episodes=int(episodes), init_from=init_from)
     if seed is not None:
         cfg.seed = int(seed)
     return cfg.validate()
@@ -163,7 +175,7 @@ class AdaptationTrainer:
         agent = self.agent = self.loaded.agent
         if agent.name not in SKILL_SETS:
             raise ValueError(f"adapt: the {agent.name!r} agent has no skills to sequence "
-                             f"(agents with skills: {', '.join(SKILL_SETS)}; from scratch: {', '.join(FROM_SCRATCH)})")
+                             f"(agents with skills: {', '.join(SKILL_SETS)}; retrained: {', '.join(RETRAINED)})")
         env = self.env = self.loaded.make_env(config.num_envs)
         self.world = env.world
         self.tasks = list(config.tasks)
@@ -510,7 +522,7 @@ class AdaptationTrainer:
 
 
 def adaptation_summary(out: Path | str) -> str:
-    """The last round of an adaptation folder (controller or from scratch), as a small table of its tasks."""
+    """The last round of an adaptation folder (controller or retrained), as a small table of its tasks."""
     out = Path(out)
     rows = runs.read_metrics(out, strict=False)
     if not rows:

@@ -63,3 +63,20 @@ def test_table1_prefers_a_baseline_run_as_the_authors_ran_it(tmp_path):
     assert "| Joint, authors' settings | 0.500 (1 seed) |" in tables.table1(runs)
     # without an authors'-settings run the paper-settings one counts; a partial match counts as neither
     assert tables.table1_runs(load_runs([ours, other]), "joint")[0][0].name == "joint"
+
+
+def test_table1_counts_option_critic_runs_with_its_paper_preset(tmp_path):
+    """Option-critic's paper setting is the weighting curriculum (reference.PAPER_CURRICULUM)."""
+    preset = write_run(tmp_path, "oc", "craft", "option-critic", {"make plank": 0.3}, curriculum="weight")
+    default = write_run(tmp_path, "oc-length", "craft", "option-critic", {"make plank": 0.9})
+    held = write_run(tmp_path, "oc-held", "craft", "option-critic", TASKS, hold_out=["make bed", "make axe"],
+                     curriculum="weight")
+    (held / "adapt").mkdir()
+    (held / "adapt" / "metrics.jsonl").write_text(json.dumps(
+        {"episodes": 100, "mean_reward": 0.2, "task_reward": {"make bed": 0.3, "make axe": 0.1}}) + "\n")
+    full, held_runs, settings = tables.table1_runs(load_runs([preset, default, held]), "option-critic")
+    assert [r.name for r in full] == ["oc"] and [r.name for r in held_runs] == ["oc-held"] and settings == "paper"
+    cells = tables.table1_cells(load_runs([preset, default, held]))
+    assert cells["option_critic"]["multitask"] == (0.3, 1)
+    assert abs(cells["option_critic"]["adaptation"][0] - 0.2) < 1e-9
+    assert "| Option-critic | 0.300 (1 seed) |" in tables.table1(load_runs([preset, default, held]))

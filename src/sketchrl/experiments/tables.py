@@ -255,6 +255,14 @@ def _authors_settings(run: Run) -> bool:
     return bool(theirs) and set(dev) == set(theirs) and all(str(dev[k]) == theirs[k] for k in theirs)
 
 
+def _paper_settings(run: Run) -> bool:
+    """True if the run deviates from the defaults only by its agent's paper curriculum (option-critic's
+    weighting, ``reference.PAPER_CURRICULUM``) and ``--hold-out``."""
+    theirs = {"curriculum": reference.PAPER_CURRICULUM[run.agent]} if run.agent in reference.PAPER_CURRICULUM else {}
+    dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
+    return set(dev) == set(theirs) and all(str(dev[k]) == theirs[k] for k in theirs)
+
+
 def table1_runs(runs: Sequence[Run], agent: str) -> tuple[list[Run], list[Run], str]:
     """``(multitask runs, held-out runs, settings)`` of ``agent`` for Table 1.
 
@@ -265,11 +273,16 @@ def table1_runs(runs: Sequence[Run], agent: str) -> tuple[list[Run], list[Run], 
     """
     mine = [r for r in runs if r.world == "craft" and r.agent == agent]
     authors = [r for r in mine if _authors_settings(r)]
-    paper = [r for r in mine if not set(r.deviations()) - {"hold_out"}]
+    paper = [r for r in mine if _paper_settings(r)]
     chosen, settings = (authors, "authors'") if authors else (paper, "paper")
     full = [r for r in chosen if not r.config.get("hold_out")]
     held = [r for r in chosen if r.config.get("hold_out")]
     return full, held, settings
+
+
+def _cli_name(key: str) -> str:
+    """The ``--agent`` name of a key of the reference tables (``option_critic`` -> ``option-critic``)."""
+    return {v: k for k, v in reference.AGENT_KEYS.items()}.get(key, key)
 
 
 def table1_cells(runs: Sequence[Run]) -> dict[str, dict[str, tuple[float | None, int]]]:
@@ -282,7 +295,7 @@ def table1_cells(runs: Sequence[Run]) -> dict[str, dict[str, tuple[float | None,
     """
     cells: dict[str, dict[str, tuple[float | None, int]]] = {}
     for agent in reference.TABLE1:
-        full_runs, held, _ = table1_runs(runs, agent)
+        full_runs, held, _ = table1_runs(runs, _cli_name(agent))
         full = [r.final_mean_reward for r in full_runs]
         zero = [v for v in (zeroshot_reward(r) for r in held) if v is not None]
         adapt = [v for v in (adaptation_reward(r) for r in held) if v is not None]
@@ -300,7 +313,7 @@ def table1(runs: Sequence[Run]) -> str:
         header += [f"{names[col]} (ours)", f"{names[col]} (paper)"]
     rows = []
     for agent, paper in reference.TABLE1.items():
-        settings = table1_runs(runs, agent)[2]
+        settings = table1_runs(runs, _cli_name(agent))[2]
         row = [reference.label(agent) + (f", {settings} settings" if settings != "paper" else "")]
         for col in reference.TABLE1_COLUMNS:
             value, n = cells[agent][col]

@@ -272,6 +272,30 @@ def test_sensor_features_known_answers():
     np.testing.assert_allclose(out[0], f[1])
 
 
+def test_doorway_sensing_door_senses_the_doorway_alone():
+    """``doorway_sensing = "door"`` (the authors' light world): in a doorway only that door is sensed."""
+    spec = spec_from(lambda d: d["maze"].update(doorway_sensing="door"))
+    world = MazeWorld(spec, 3)
+    two_by_two(world, 0, pos=(3, 3))  # centre of room (0, 0): as with the default
+    two_by_two(world, 1, pos=(9, 3))  # centre of room (1, 0)
+    two_by_two(world, 2, pos=(9, 6))  # in the open doorway (9, 6); the default also senses door (6, 3)
+    world.door_locked[2, 0] = False
+    f = features(world)
+    default = MazeWorld(spec_from(), 3)
+    for name in ("rooms", "start_room", "goal_room", "pos", "n_doors", "door_x", "door_y", "door_rooms",
+                 "door_locked", "n_keys", "key_x", "key_y", "key_door", "key_alive"):
+        getattr(default, name)[:] = getattr(world, name)
+    g = features(default)
+    np.testing.assert_array_equal(f[:2], g[:2])
+    np.testing.assert_allclose(f[2], [0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0], rtol=1e-6)
+    # the default senses the doorway's room (1, 1): also locked door (6, 9) up-left at (3, 3), key (10, 10)
+    e, k = strength(3, 3), strength(1, 4)
+    np.testing.assert_allclose(g[2], [e, 0, 0, e, 1, 1, 1, 1, 0, k, 0, k], rtol=1e-6)
+    # the world file's check
+    with pytest.raises(WorldFileError, match="maze.doorway_sensing"):
+        MazeWorld(spec_from(lambda d: d["maze"].update(doorway_sensing="wall")), 1)
+
+
 def test_sensor_radius_comes_from_the_world_file():
     spec = spec_from(lambda d: d["maze"].update(sensor_radius=2.5))
     world = MazeWorld(spec, 1)
@@ -422,3 +446,16 @@ def test_world_rejects_bad_actions_and_buffers():
         world.write_features(np.zeros((2, 11), np.float32))
     with pytest.raises(ValueError, match="rows out of range"):
         world.write_features(np.zeros((1, 12), np.float32), np.array([2]))
+
+
+def test_the_authors_light_world_file_loads():
+    """examples/maze_authors: the authors' layout (their D = y + 1 = "up" here) and doorway sensing."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "maze_authors" / "maze_authors.toml"
+    env = make_sketch_env("maze", 2, world_file=str(path))
+    world = env.world
+    assert world.config.doorway_sensing == "door"
+    assert world.config.extra_door_directions == ("right", "up")
+    assert [t.sketch for t in world.spec.tasks][:5] == [
+        ("left", "left"), ("left", "up"), ("right", "up"), ("down", "left"), ("down", "right")]

@@ -209,10 +209,12 @@ def _sense(out, j, group, x, y, ox, oy, radius):
 
 
 @nb.njit(cache=True, nogil=True)
-def features_kernel(out, rows, size, radius, pos, n_doors, door_x, door_y, door_rooms, door_locked, n_keys,
-                    key_x, key_y, key_alive):
+def features_kernel(out, rows, size, radius, doorway_door_only, pos, n_doors, door_x, door_y, door_rooms,
+                    door_locked, n_keys, key_x, key_y, key_alive):
     """The 12 sensor features of copies ``rows`` into ``out`` (see the world module's docstring).
 
+    ``doorway_door_only``: an agent standing in a doorway senses that door alone (no other
+    door, no key), as in the authors' light world; otherwise it senses its room's objects.
     The state arguments are the :data:`FEATURE_FIELDS` of a :class:`MazeState`.
     """
     for j in range(rows.shape[0]):
@@ -223,11 +225,17 @@ def features_kernel(out, rows, size, radius, pos, n_doors, door_x, door_y, door_
         y = pos[i, 1]
         rx = x // size
         ry = y // size
+        in_doorway = doorway_door_only and (x % size == 0 or y % size == 0)
         for d in range(n_doors[i]):
-            seen = ((door_rooms[i, d, 0] == rx and door_rooms[i, d, 1] == ry)
-                    or (door_rooms[i, d, 2] == rx and door_rooms[i, d, 3] == ry))
+            if in_doorway:
+                seen = door_x[i, d] == x and door_y[i, d] == y
+            else:
+                seen = ((door_rooms[i, d, 0] == rx and door_rooms[i, d, 1] == ry)
+                        or (door_rooms[i, d, 2] == rx and door_rooms[i, d, 3] == ry))
             if seen:
                 _sense(out, j, 0 if door_locked[i, d] else 4, x, y, door_x[i, d], door_y[i, d], radius)
+        if in_doorway:
+            continue
         for k in range(n_keys[i]):
             if key_alive[i, k] and key_x[i, k] // size == rx and key_y[i, k] // size == ry:
                 _sense(out, j, 8, x, y, key_x[i, k], key_y[i, k], radius)

@@ -71,7 +71,11 @@ Conventions
 * What is sensed: a door only from the two rooms it joins, a key only from
   its own room. For this, an agent standing in a doorway is in the room to
   the right of a door in a vertical wall and above a door in a horizontal
-  wall (its room is ``(x // S, y // S)``).
+  wall (its room is ``(x // S, y // S)``). With ``[maze] doorway_sensing =
+  "door"`` (optional; default ``"room"``) an agent in a doorway senses that
+  door alone (1 on the four sensors of its group) and no key, as in the
+  authors' light world (``worlds/light.py`` skips every other object from a
+  wall cell).
 * Goal: the agent is in the goal room, by the same rule as for sensing: the
   room of cell ``(x, y)`` is ``(x // S, y // S)``, so a doorway in the goal
   room's left or lower wall counts (as in the authors' code, where reaching
@@ -120,6 +124,8 @@ MOVE_NAMES = tuple(a.lower() for a in ACTION_NAMES[:USE])
 FEATURE_GROUPS = ("locked doors", "open doors", "keys")
 SENSOR_NAMES = ("x<=", "x>=", "y<=", "y>=")
 FEATURE_NAMES = tuple(f"{g} {s}" for g in FEATURE_GROUPS for s in SENSOR_NAMES)
+#: ``[maze] doorway_sensing`` values (optional key, default "room")
+DOORWAY_SENSING = ("room", "door")
 #: the tiles a picture of the maze shows, each with a glyph and colour in ``[render]``
 TILES = ("wall", "floor", "goal", "locked_door", "open_door", "key", "agent")
 
@@ -137,6 +143,9 @@ class MazeConfig:
     key_offset_min: int
     key_offset_max: int
     sensor_radius: float
+    #: what an agent standing in a doorway senses: "room" (the objects of its room, the room
+    #: right of / above the wall) or "door" (that door alone, as the authors' light world)
+    doorway_sensing: str
     moves: Mapping[str, tuple[int, int]]
     glyphs: Mapping[str, str]
     colours: Mapping[str, tuple[int, int, int]]
@@ -206,6 +215,10 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
     radius = float(require(table, "sensor_radius", (int, float), path, where))
     if not radius > 0:
         raise WorldFileError(path, "maze.sensor_radius", f"must be > 0, got {radius}")
+    doorway_sensing = table.get("doorway_sensing", "room")
+    if doorway_sensing not in DOORWAY_SENSING:
+        raise WorldFileError(path, "maze.doorway_sensing",
+                             f"must be one of {', '.join(DOORWAY_SENSING)}, got {doorway_sensing!r}")
     glyphs, colours = _load_render(spec)
     return MazeConfig(
         room_size=room_size,
@@ -217,6 +230,7 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
         key_offset_min=lo,
         key_offset_max=hi,
         sensor_radius=radius,
+        doorway_sensing=doorway_sensing,
         moves=moves,
         glyphs=glyphs,
         colours=colours,
@@ -366,7 +380,8 @@ class MazeWorld(World):
         rows = self._all_rows if rows is None else self.checked_rows(rows)
         if out.ndim != 2 or out.shape != (rows.shape[0], self.feature_size):
             raise ValueError(f"out must have shape ({rows.shape[0]}, {self.feature_size}), got {out.shape}")
-        features_kernel(out, rows, self.config.room_size, self.config.sensor_radius, *self._feature_state)
+        features_kernel(out, rows, self.config.room_size, self.config.sensor_radius,
+                        self.config.doorway_sensing == "door", *self._feature_state)
 
     # --- inspection (Python, one copy; for rendering, solvers and tests) ------------
     def room_of(self, x: int, y: int) -> tuple[int, int]:

@@ -128,6 +128,18 @@ def test_episode_sampler_batch_sizes_counts_and_returns(toy):
     assert float(batch.returns.max()) <= 1.0
 
 
+def test_episode_sampler_records_which_episodes_completed(toy):
+    cfg = toy(max_subtask_steps=4, forced_stop="authors", num_envs=8)
+    env = build_env(cfg, 8)
+    s = EpisodeSampler(env, torch.Generator().manual_seed(0), 0.9, 400)
+    s.restart(0)
+    batch = s.sample(build_agent_for(cfg, env), 400)
+    assert batch.episode_completed is not None and batch.episode_completed.shape == batch.episode_task.shape
+    # the toy pays 1 exactly for a final STOP with the goal met: completed <=> paid
+    assert 0 < int(batch.episode_completed.sum()) < batch.num_episodes
+    assert np.array_equal(batch.episode_completed, batch.episode_reward > 0)
+
+
 def test_episode_sampler_uses_only_the_current_policy_and_the_stream_sampler_lags(toy):
     from sketchrl.agents.base import SpecInfo
     from sketchrl.agents.config import AgentConfig

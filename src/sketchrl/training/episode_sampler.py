@@ -85,6 +85,8 @@ class EpisodeSampler:
         self._fresh = False
         self._active = np.ones(n, bool)
         self._ends = np.zeros(n, np.int64)
+        #: per copy: did its episode end completed (the goal met at the final STOP)
+        self._completed = np.zeros(n, bool)
 
     # --- control -----------------------------------------------------------
     def set_task_weights(self, tasks: list[str], weights: list[float]) -> None:
@@ -104,7 +106,8 @@ class EpisodeSampler:
             self.act_buf = self._t_act.numpy()
 
     def _rollout(self, agent: Agent) -> tuple[float, float]:
-        """Run ``n`` fresh episodes to their end; fills the buffers and ``_ends``; returns (env, forward) seconds."""
+        """Run ``n`` fresh episodes to their end; fills the buffers, ``_ends`` and ``_completed``; returns
+        (env, forward) seconds."""
         env, clock, head = self.env, time.perf_counter, agent.policy_output
         t0 = clock()
         if not self._fresh:
@@ -129,6 +132,7 @@ class EpisodeSampler:
             self.forced_buf[t] = res.forced
             done = (res.terminated | res.truncated) & active
             self._ends[done] = t
+            self._completed[done] = res.completed[done]
             active &= ~done
             t += 1
             t_env += (t1 - t0) + (clock() - t2)
@@ -146,7 +150,7 @@ class EpisodeSampler:
         need = int(min_transitions)
         obs_parts: list[ObsBatch] = []
         act_parts, ret_parts, rew_parts = [], [], []
-        ep_task, ep_reward, ep_length = [], [], []
+        ep_task, ep_reward, ep_length, ep_completed = [], [], [], []
         envs = np.arange(self.n, dtype=np.int64)
         starts = np.zeros(self.n, np.int64)
         while need > 0:
@@ -169,6 +173,7 @@ class EpisodeSampler:
             ep_task.append(self.obs.task[0].copy())
             ep_reward.append(reward_sum)
             ep_length.append(ends + 1)
+            ep_completed.append(self._completed.copy())
             self.timers.env += t_env
             self.timers.forward += t_fwd
             self.timers.batch += clock() - t0
@@ -182,6 +187,7 @@ class EpisodeSampler:
             episode_task=np.concatenate(ep_task),
             episode_reward=np.concatenate(ep_reward),
             episode_length=np.concatenate(ep_length),
+            episode_completed=np.concatenate(ep_completed),
             reward=torch.cat(rew_parts),
         )
         self.timers.batch += clock() - t0

@@ -80,3 +80,22 @@ def test_table1_counts_option_critic_runs_with_its_paper_preset(tmp_path):
     assert cells["option_critic"]["multitask"] == (0.3, 1)
     assert abs(cells["option_critic"]["adaptation"][0] - 0.2) < 1e-9
     assert "| Option-critic | 0.300 (1 seed) |" in tables.table1(load_runs([preset, default, held]))
+
+
+def test_table1_gives_the_robust_preset_its_own_modular_row(tmp_path):
+    from sketchrl.training.config import SETTINGS_PRESETS
+    robust = {k: v for k, v in SETTINGS_PRESETS["robust"].items()}
+    paper = write_run(tmp_path, "mod", "craft", "modular", {"make plank": 0.8})
+    full = write_run(tmp_path, "rob", "craft", "modular", {"make plank": 0.9}, preset="robust", **robust)
+    held = write_run(tmp_path, "rob-held", "craft", "modular", TASKS, hold_out=["make bed", "make axe"],
+                     preset="robust", **robust)
+    (held / "zeroshot.json").write_text(json.dumps({"tasks": {}, "mean_reward": 0.6, "hold_out": ["make bed"]}))
+    old = write_run(tmp_path, "rob-old", "craft", "modular", {"make plank": 0.1}, preset="robust",
+                    **{**robust, "weight_floor": 0.01})  # a robust run from before the preset's weight floor
+    runs = load_runs([paper, full, held, old])
+    assert [[r.name for r in part] for part in tables.table1_preset_runs(runs, "robust")] == [["rob"], ["rob-held"]]
+    text = tables.table1(runs)
+    row = next(line for line in text.splitlines() if "preset robust" in line)
+    assert row.startswith("| Modular, preset robust | 0.900 (1 seed) | 0.89 | 0.600 (1 seed) | 0.77 | – |")
+    assert "| Modular | 0.800 (1 seed) |" in text  # the paper-settings row keeps only the paper run
+    assert "preset robust" not in tables.table1(load_runs([paper]))  # no robust runs: no row

@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from sketchrl.experiments import authors_runs, figures, reference, tables
-from sketchrl.training.config import SETTINGS_PRESETS
-from sketchrl.training.runs import DEFAULTS, Run
+from sketchrl.experiments.tables import settings_label
+from sketchrl.training.runs import Run
 
 ABLATIONS = {
     "critic": "Critic ablation, craft (Figure 5a)",
@@ -79,30 +79,6 @@ def ablation_runs(runs: Sequence[Run], field_name: str) -> list[Run]:
     if len({getattr(r, field_name) for r in chosen}) < 2:
         return []
     return chosen
-
-
-def settings_label(run: Run) -> str:
-    """The run's agent and its settings apart from the seed: ``modular, paper`` or ``modular, preset robust``.
-
-    A preset's own values are folded into its name; settings given beside it are listed after it,
-    and so is any of the preset's fields the run holds at another value (a run made before the
-    preset gained that field, or with it overridden back to the default).
-    """
-    dev = run.deviations()
-    name = dev.pop("preset", None)
-    parts = []
-    if name is not None:
-        own = SETTINGS_PRESETS.get(str(name), {})
-        for key, value in own.items():
-            held = run.config.get(key, DEFAULTS.get(key, value))
-            if held == value:
-                dev.pop(key, None)
-            else:
-                dev[key] = held
-        if own:  # the empty preset (paper) is the defaults: its runs join the paper group
-            parts.append(f"preset {name}")
-    parts += [f"{k}={v}" for k, v in dev.items()]
-    return f"{reference.label(run.agent)}, {' '.join(parts) or 'paper'}"
 
 
 def seed_groups(runs: Sequence[Run], world: str) -> dict[str, list[Run]]:
@@ -211,7 +187,10 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
                "0-shot: `sketchrl zeroshot` mean reward on the held-out tasks of `--hold-out` runs "
                "(`zeroshot.json`); adaptation: mean reward on the held-out tasks in the last round of "
                "`sketchrl adapt` (`RUN/adapt`). Ours is the mean over runs (seeds); the paper's is one run "
-               "(docs/paper.md section 8).", width=100), "",
+               "(docs/paper.md section 8). A baseline's row takes its runs as the authors ran it where "
+               "there are any; option-critic's paper setting is the weighting curriculum; the \"preset "
+               "robust\" row is the modular agent under `--preset robust`, beside the paper's numbers.",
+               width=100), "",
                tables.table1(runs), ""]
 
     for field_name, title in ABLATIONS.items():

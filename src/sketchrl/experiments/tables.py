@@ -9,7 +9,8 @@ from pathlib import Path
 
 from sketchrl.experiments import reference
 from sketchrl.training import runs as run_files
-from sketchrl.training.runs import Run
+from sketchrl.training.config import SETTINGS_PRESETS
+from sketchrl.training.runs import DEFAULTS, Run
 
 #: the adaptation folder inside a run (``sketchrl adapt``'s default ``--out``)
 ADAPT_DIR = "adapt"
@@ -204,6 +205,31 @@ def seed_spread_table(groups: Mapping[str, Sequence[Run]], label: str = "setting
     return _markdown(header, rows)
 
 
+def settings_label(run: Run, ignore: Sequence[str] = ()) -> str:
+    """The run's agent and its settings apart from the seed (and the keys in ``ignore``): ``modular, paper``
+    or ``modular, preset robust``.
+
+    A preset's own values are folded into its name; settings given beside it are listed after it,
+    and so is any of the preset's fields the run holds at another value (a run made before the
+    preset gained that field, or with it overridden back to the default).
+    """
+    dev = {k: v for k, v in run.deviations().items() if k not in ignore}
+    name = dev.pop("preset", None)
+    parts = []
+    if name is not None:
+        own = SETTINGS_PRESETS.get(str(name), {})
+        for key, value in own.items():
+            held = run.config.get(key, DEFAULTS.get(key, value))
+            if held == value:
+                dev.pop(key, None)
+            else:
+                dev[key] = held
+        if own:  # the empty preset (paper) is the defaults: its runs join the paper group
+            parts.append(f"preset {name}")
+    parts += [f"{k}={v}" for k, v in dev.items()]
+    return f"{reference.label(run.agent)}, {' '.join(parts) or 'paper'}"
+
+
 # --- Table 1: multitask / zero-shot / adaptation ------------------------------------
 def zeroshot_reward(run: Run) -> float | None:
     """Mean reward over the held-out tasks in the run's ``zeroshot.json`` (None without one)."""
@@ -293,15 +319,30 @@ def table1_cells(runs: Sequence[Run]) -> dict[str, dict[str, tuple[float | None,
     ``zeroshot.json`` / an ``adapt`` folder; the runs per agent as
     :func:`table1_runs` picks them.
     """
-    cells: dict[str, dict[str, tuple[float | None, int]]] = {}
-    for agent in reference.TABLE1:
-        full_runs, held, _ = table1_runs(runs, _cli_name(agent))
-        full = [r.final_mean_reward for r in full_runs]
-        zero = [v for v in (zeroshot_reward(r) for r in held) if v is not None]
-        adapt = [v for v in (adaptation_reward(r) for r in held) if v is not None]
-        cells[agent] = {"multitask": (_mean(full), len(full)), "zeroshot": (_mean(zero), len(zero)),
-                        "adaptation": (_mean(adapt), len(adapt))}
-    return cells
+    return {agent: _table1_cells(*table1_runs(runs, _cli_name(agent))[:2]) for agent in reference.TABLE1}
+
+
+def _table1_cells(full_runs: Sequence[Run], held: Sequence[Run]) -> dict[str, tuple[float | None, int]]:
+    full = [r.final_mean_reward for r in full_runs]
+    zero = [v for v in (zeroshot_reward(r) for r in held) if v is not None]
+    adapt = [v for v in (adaptation_reward(r) for r in held) if v is not None]
+    return {"multitask": (_mean(full), len(full)), "zeroshot": (_mean(zero), len(zero)),
+            "adaptation": (_mean(adapt), len(adapt))}
+
+
+#: settings presets of the modular agent that get their own Table 1 row (beside the paper's settings)
+TABLE1_PRESET_ROWS = ("robust",)
+
+
+def table1_preset_runs(runs: Sequence[Run], preset: str) -> tuple[list[Run], list[Run]]:
+    """``(multitask runs, held-out runs)`` of the craft modular agent under ``--preset preset`` alone."""
+    mine = [r for r in runs if r.world == "craft" and r.agent == "modular"
+            and settings_label(r, ignore=("hold_out",)) == f"{reference.label('modular')}, preset {preset}"]
+    return [r for r in mine if not r.config.get("hold_out")], [r for r in mine if r.config.get("hold_out")]
+
+
+def _seeds_cell(value: float | None, n: int) -> str:
+    return f"{fmt(value)} ({n} seed{'s' if n != 1 else ''})" if n else "–"
 
 
 def table1(runs: Sequence[Run]) -> str:
@@ -317,7 +358,15 @@ def table1(runs: Sequence[Run]) -> str:
         row = [reference.label(agent) + (f", {settings} settings" if settings != "paper" else "")]
         for col in reference.TABLE1_COLUMNS:
             value, n = cells[agent][col]
-            row += [f"{fmt(value)} ({n} seed{'s' if n != 1 else ''})" if n else "–",
-                    "-" if paper[col] is None else fmt(paper[col], 2)]
+            row += [_seeds_cell(value, n), "-" if paper[col] is None else fmt(paper[col], 2)]
         rows.append(row)
+    for preset in TABLE1_PRESET_ROWS:
+        preset_cells = _table1_cells(*table1_preset_runs(runs, preset))
+        if any(n for _, n in preset_cells.values()):
+            paper = reference.TABLE1["modular"]
+            row = [f"{reference.label('modular')}, preset {preset}"]
+            for col in reference.TABLE1_COLUMNS:
+                value, n = preset_cells[col]
+                row += [_seeds_cell(value, n), fmt(paper[col], 2)]
+            rows.append(row)
     return _markdown(header, rows)

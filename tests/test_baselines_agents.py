@@ -58,6 +58,22 @@ def test_joint_input_size_follows_the_spec():
     assert agent.policy.w1.shape[0] == 3 + 4 * 4
 
 
+def test_joint_sketch_slots_widen_the_input_with_zero_slots_and_shrink_the_init():
+    info = spec_info()
+    wide = JointAgent(info, TrainConfig(agent="joint", joint_sketch_slots=5).agent_config())
+    narrow = JointAgent(info, TrainConfig(agent="joint").agent_config())
+    assert wide.input_size == 3 + 3 * 5 and narrow.input_size == 3 + 3 * 3
+    code = wide.sketch_code.reshape(3, 3, 5)  # task, position, slot
+    assert float(code[:, :, 3:].abs().sum()) == 0.0  # the extra slots are never set
+    np.testing.assert_array_equal(code[:, :, :3].numpy(), narrow.sketch_code.reshape(3, 3, 3).numpy())
+    # unit scaling over the wider fan-in: 1.43 sqrt(3 / 18) against 1.43 sqrt(3 / 12)
+    assert float(wide.policy.w1.abs().max()) <= 1.43 * (3 / 18) ** 0.5 < float(narrow.policy.w1.abs().max())
+    with pytest.raises(ValueError, match="fewer than the world's 3 symbols"):
+        JointAgent(info, TrainConfig(agent="joint", joint_sketch_slots=2).agent_config())
+    with pytest.raises(ValueError, match="--joint-sketch-slots must be an integer >= 1"):
+        TrainConfig(agent="joint", joint_sketch_slots=0).validate()
+
+
 def test_sketch_onehot_of_a_known_task():
     info = spec_info()
     code = sketch_onehot(info.sketch_table, info.num_symbols).reshape(3, 3, 3)  # task, position, symbol

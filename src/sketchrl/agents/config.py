@@ -47,6 +47,8 @@ class AgentConfig:
     critic: str = "state+task"
     #: one of :data:`CRITIC_INITS`; ``unit-scaling`` also makes the joint agent's critic read its policy's input
     critic_init: str = "zeros"
+    #: joint agent: symbol slots per sketch position in its one-hot (None: the world's symbols)
+    joint_sketch_slots: int | None = None
     #: continuous agents: normalise the features by running moments (:mod:`sketchrl.agents.normaliser`)
     obs_norm: bool = False
     #: seed of the initial weights

@@ -3,8 +3,8 @@
 The policy is a single MLP (one hidden layer of ``hidden`` ReLU units, logits
 over the world's actions + STOP) whose input is the world's features followed by
 a one-hot encoding of the task's whole sketch: ``max_sketch_length`` positions x
-``num_symbols`` slots, position k holding the k-th symbol (all zeros past the
-sketch's end). Both sizes come from the sketch table of the world file, so a
+``num_symbols`` slots (``joint_sketch_slots`` if larger: the extra slots stay 0),
+position k holding the k-th symbol (all zeros past the sketch's end). Both sizes come from the sketch table of the world file, so a
 world file with longer sketches or more symbols gives a wider input.
 
 It is the modular agent's MLP stack with a single "symbol" over the widened
@@ -85,7 +85,10 @@ class JointAgent(Agent):
     def __init__(self, info: SpecInfo, config: AgentConfig):
         super().__init__(info, config)
         self.policy_output = CategoricalStop()
-        code = sketch_onehot(info.sketch_table, info.num_symbols)
+        slots = info.num_symbols if config.joint_sketch_slots is None else int(config.joint_sketch_slots)
+        if slots < info.num_symbols:
+            raise ValueError(f"joint_sketch_slots {slots} is fewer than the world's {info.num_symbols} symbols")
+        code = sketch_onehot(info.sketch_table, slots)
         self.sketch_size = code.shape[1]
         self.input_size = info.feature_size + self.sketch_size
         # the sketch part of every task as (index, value) pairs, padded with value 0

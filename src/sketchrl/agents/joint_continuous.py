@@ -37,7 +37,8 @@ class GaussianJointAgent(NormalisedInput, Agent):
         super().__init__(info, config)
         self.num_controls = a = control_count(info, num_controls)
         self.policy_output = gaussian_head(a, config)
-        code = torch.from_numpy(sketch_onehot(info.sketch_table, info.num_symbols))
+        slots = info.num_symbols if config.joint_sketch_slots is None else int(config.joint_sketch_slots)
+        code = torch.from_numpy(sketch_onehot(info.sketch_table, slots))
         self.register_buffer("sketch_code", code, persistent=False)
         self.input_size = info.feature_size + code.shape[1]
         gen = torch.Generator().manual_seed(int(config.seed))

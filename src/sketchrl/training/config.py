@@ -94,6 +94,7 @@ class TrainConfig:
     oc_double_q: bool = _f(False, "option-critic: double Q-learning target (van Hasselt et al. 2016): the switch value max Q_target(s') becomes Q_target(s', argmax of the online Q) (counters the max's overestimation)")
     critic: str = _f("state+task", "critic: state+task (linear per task), state (one linear), task (scalar per task), none (one scalar), mlp (a two-layer tanh MLP of --hidden units with a head per task; not with --learner fused)", choices=CRITIC_KINDS)
     critic_init: str = _f("zeros", "initial weights of the linear critics: zeros (ours: every baseline starts at 0) or unit-scaling (the authors' code: U(+-1.43 sqrt(3/fan_in)) over the critic's input, which for the joint agent is its policy's input, features + sketch one-hot; docs/baselines.md)", choices=CRITIC_INITS)
+    joint_sketch_slots: int | None = _f(None, "joint agent: symbol slots per sketch position in its one-hot (default: the world's symbols); more slots are always 0 and only widen the input, so the unit-scaling init draws smaller weights (the authors' maze code had 6 slots for 4 symbols; docs/baselines.md)")
     obs_norm: bool = _f(False, "continuous agents: feed the policy and critic the features normalised by their running mean and standard deviation (docs/cliff.md)")
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
@@ -218,6 +219,10 @@ class TrainConfig:
         need(self.sac_stop_alpha > 0, "sac_stop_alpha", "must be > 0")
         need(self.options is None or (isinstance(self.options, int) and self.options >= 1), "options",
              "must be an integer >= 1")
+        need(self.joint_sketch_slots is None or (isinstance(self.joint_sketch_slots, int)
+                                                  and not isinstance(self.joint_sketch_slots, bool)
+                                                  and self.joint_sketch_slots >= 1),
+             "joint_sketch_slots", "must be an integer >= 1 (at least the world's symbols)")
         need(self.oc_xi >= 0, "oc_xi", "must be >= 0")
         need(self.oc_baseline in OC_BASELINES, "oc_baseline", f"must be one of {', '.join(OC_BASELINES)}")
         need(self.oc_deliberation_cost >= 0, "oc_deliberation_cost", "must be >= 0")
@@ -244,6 +249,7 @@ class TrainConfig:
         """The agent's settings taken from this config."""
         return AgentConfig(hidden=self.hidden, stop_bias=self.stop_bias, init=self.init, critic=self.critic,
                            critic_init=self.critic_init, obs_norm=self.obs_norm,
+                           joint_sketch_slots=self.joint_sketch_slots,
                            seed=self.seed, options=self.options or default_options(self.world), oc_xi=self.oc_xi,
                            oc_random_terminate=self.oc_random_terminate, oc_baseline=self.oc_baseline,
                            oc_deliberation_cost=self.oc_deliberation_cost,
@@ -313,7 +319,8 @@ def _progress_arg(text: str) -> str:
 #: ``train --help`` groups: title -> the config fields shown under it (fields not listed go to "other")
 HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "world": ("world", "world_file", "tasks", "max_steps", "max_subtask_steps", "num_envs", "sparse"),
-    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init", "init_from"),
+    "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init", "joint_sketch_slots",
+                        "init_from"),
     "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_initial", "entropy_coef",
                   "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
                   "ppo_minibatches", "ppo_clip", "sac_batch", "sac_replay", "sac_utd", "sac_start", "sac_tau",

@@ -3,6 +3,7 @@ replay: every committed run's rewards, fed through the curriculum with the defau
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -117,6 +118,16 @@ def _committed_runs() -> list[Path]:
 
 def test_there_are_committed_runs_to_replay():
     assert len(_committed_runs()) >= 10
+
+
+def test_committed_runs_name_world_files_inside_the_repository():
+    """A summary's world file must travel with the repository (an absolute path exists only where it was made)."""
+    root = PAPER_RUNS.parents[1]
+    for config_path in sorted(root.glob("benchmarks/**/config.json")):
+        world_file = json.loads(config_path.read_text()).get("world_file")
+        if world_file:
+            assert not Path(world_file).is_absolute(), f"{config_path}: world_file {world_file}"
+            assert (root / world_file).is_file(), f"{config_path}: world_file {world_file} is not in the repository"
 
 
 #: runs of sketch-collapsing agents recorded before the curriculum was given the executed (collapsed)

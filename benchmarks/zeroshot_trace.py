@@ -30,8 +30,7 @@ def trace(run: str, task: str, episodes: int, seed: int) -> tuple[list[str], Cou
         raise SystemExit(f"{run}: a {loaded.config.world} run; this trace reads the craft inventory")
     env = loaded.make_env(episodes)
     world = env.world
-    symbols = [env.symbol_names[s] for s in env.sketch_table[env.spec.task_index(task)][: env.sketch_lengths[
-        env.spec.task_index(task)]]]
+    symbols = list(env.spec.tasks[env.spec.task_index(task)].sketch)
     writer = ObsWriter(env, loaded.config.sparse and loaded.agent.accepts_sparse)
     generator = torch.Generator().manual_seed(seed)
     env.set_task_weights([task])

@@ -84,7 +84,7 @@ def test_table1_counts_option_critic_runs_with_its_paper_preset(tmp_path):
 
 def test_table1_gives_the_robust_preset_its_own_modular_row(tmp_path):
     from sketchrl.training.config import SETTINGS_PRESETS
-    robust = {k: v for k, v in SETTINGS_PRESETS["robust"].items()}
+    robust = dict(SETTINGS_PRESETS["robust"])
     paper = write_run(tmp_path, "mod", "craft", "modular", {"make plank": 0.8})
     full = write_run(tmp_path, "rob", "craft", "modular", {"make plank": 0.9}, preset="robust", **robust)
     held = write_run(tmp_path, "rob-held", "craft", "modular", TASKS, hold_out=["make bed", "make axe"],

@@ -4,8 +4,9 @@ The policy is a single MLP (one hidden layer of ``hidden`` ReLU units, logits
 over the world's actions + STOP) whose input is the world's features followed by
 a one-hot encoding of the task's whole sketch: ``max_sketch_length`` positions x
 ``num_symbols`` slots (``joint_sketch_slots`` if larger: the extra slots stay 0),
-position k holding the k-th symbol (all zeros past the sketch's end). Both sizes come from the sketch table of the world file, so a
-world file with longer sketches or more symbols gives a wider input.
+position k holding the k-th symbol (all zeros past the sketch's end). Both sizes
+come from the sketch table of the world file, so a world file with longer
+sketches or more symbols gives a wider input.
 
 It is the modular agent's MLP stack with a single "symbol" over the widened
 input; critics and STOP rules are the same as the modular agent's. The forward
@@ -52,6 +53,14 @@ def sketch_onehot(sketch_table: np.ndarray, num_symbols: int) -> np.ndarray:
     return out
 
 
+def joint_sketch_code(info: SpecInfo, config: AgentConfig) -> np.ndarray:
+    """The joint agents' sketch one-hot: ``config.joint_sketch_slots`` slots per position (default: one per symbol)."""
+    slots = info.num_symbols if config.joint_sketch_slots is None else int(config.joint_sketch_slots)
+    if slots < info.num_symbols:
+        raise ValueError(f"joint_sketch_slots {slots} is fewer than the world's {info.num_symbols} symbols")
+    return sketch_onehot(info.sketch_table, slots)
+
+
 class SketchConditionedMLP(SymbolMLPs):
     """One MLP over ``features ++ sketch_code[task]``; parameters as ``SymbolMLPs(1, F + C, ...)``."""
 
@@ -85,10 +94,7 @@ class JointAgent(Agent):
     def __init__(self, info: SpecInfo, config: AgentConfig):
         super().__init__(info, config)
         self.policy_output = CategoricalStop()
-        slots = info.num_symbols if config.joint_sketch_slots is None else int(config.joint_sketch_slots)
-        if slots < info.num_symbols:
-            raise ValueError(f"joint_sketch_slots {slots} is fewer than the world's {info.num_symbols} symbols")
-        code = sketch_onehot(info.sketch_table, slots)
+        code = joint_sketch_code(info, config)
         self.sketch_size = code.shape[1]
         self.input_size = info.feature_size + self.sketch_size
         # the sketch part of every task as (index, value) pairs, padded with value 0

@@ -24,7 +24,7 @@ from sketchrl.agents.continuous import (
     control_count,
     gaussian_head,
 )
-from sketchrl.agents.joint import sketch_onehot
+from sketchrl.agents.joint import joint_sketch_code
 
 
 class GaussianJointAgent(NormalisedInput, Agent):
@@ -37,8 +37,7 @@ class GaussianJointAgent(NormalisedInput, Agent):
         super().__init__(info, config)
         self.num_controls = a = control_count(info, num_controls)
         self.policy_output = gaussian_head(a, config)
-        slots = info.num_symbols if config.joint_sketch_slots is None else int(config.joint_sketch_slots)
-        code = torch.from_numpy(sketch_onehot(info.sketch_table, slots))
+        code = torch.from_numpy(joint_sketch_code(info, config))
         self.register_buffer("sketch_code", code, persistent=False)
         self.input_size = info.feature_size + code.shape[1]
         gen = torch.Generator().manual_seed(int(config.seed))

@@ -273,20 +273,24 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(sum(values) / len(values)) if values else None
 
 
+def _deviates_exactly_by(run: Run, settings: Mapping[str, str]) -> bool:
+    """True if the run's settings differ from the defaults by exactly ``settings`` (and ``--hold-out``)."""
+    dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
+    return set(dev) == set(settings) and all(str(dev[k]) == settings[k] for k in settings)
+
+
 def _authors_settings(run: Run) -> bool:
     """True if the run deviates from the defaults exactly by its agent's authors' settings (and ``--hold-out``)."""
     from sketchrl.experiments.presets import AUTHORS_SETTINGS
     theirs = AUTHORS_SETTINGS.get(run.agent)
-    dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
-    return bool(theirs) and set(dev) == set(theirs) and all(str(dev[k]) == theirs[k] for k in theirs)
+    return bool(theirs) and _deviates_exactly_by(run, theirs)
 
 
 def _paper_settings(run: Run) -> bool:
     """True if the run deviates from the defaults only by its agent's paper curriculum (option-critic's
     weighting, ``reference.PAPER_CURRICULUM``) and ``--hold-out``."""
-    theirs = {"curriculum": reference.PAPER_CURRICULUM[run.agent]} if run.agent in reference.PAPER_CURRICULUM else {}
-    dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
-    return set(dev) == set(theirs) and all(str(dev[k]) == theirs[k] for k in theirs)
+    curriculum = reference.PAPER_CURRICULUM.get(run.agent)
+    return _deviates_exactly_by(run, {"curriculum": curriculum} if curriculum else {})
 
 
 def table1_runs(runs: Sequence[Run], agent: str) -> tuple[list[Run], list[Run], str]:
@@ -341,10 +345,6 @@ def table1_preset_runs(runs: Sequence[Run], preset: str) -> tuple[list[Run], lis
     return [r for r in mine if not r.config.get("hold_out")], [r for r in mine if r.config.get("hold_out")]
 
 
-def _seeds_cell(value: float | None, n: int) -> str:
-    return f"{fmt(value)} ({n} seed{'s' if n != 1 else ''})" if n else "–"
-
-
 def table1(runs: Sequence[Run]) -> str:
     """Table 1 (craft): ours (seeds) beside the paper's, per agent and column."""
     cells = table1_cells(runs)
@@ -355,18 +355,21 @@ def table1(runs: Sequence[Run]) -> str:
     rows = []
     for agent, paper in reference.TABLE1.items():
         settings = table1_runs(runs, _cli_name(agent))[2]
-        row = [reference.label(agent) + (f", {settings} settings" if settings != "paper" else "")]
-        for col in reference.TABLE1_COLUMNS:
-            value, n = cells[agent][col]
-            row += [_seeds_cell(value, n), "-" if paper[col] is None else fmt(paper[col], 2)]
-        rows.append(row)
+        rows.append(_table1_row(reference.label(agent) + (f", {settings} settings" if settings != "paper" else ""),
+                                cells[agent], paper))
     for preset in TABLE1_PRESET_ROWS:
         preset_cells = _table1_cells(*table1_preset_runs(runs, preset))
         if any(n for _, n in preset_cells.values()):
-            paper = reference.TABLE1["modular"]
-            row = [f"{reference.label('modular')}, preset {preset}"]
-            for col in reference.TABLE1_COLUMNS:
-                value, n = preset_cells[col]
-                row += [_seeds_cell(value, n), fmt(paper[col], 2)]
-            rows.append(row)
+            rows.append(_table1_row(f"{reference.label('modular')}, preset {preset}", preset_cells,
+                                    reference.TABLE1["modular"]))
     return _markdown(header, rows)
+
+
+def _table1_row(label: str, cells: Mapping[str, tuple[float | None, int]],
+                paper: Mapping[str, float | None]) -> list[str]:
+    row = [label]
+    for col in reference.TABLE1_COLUMNS:
+        value, n = cells[col]
+        row += [f"{fmt(value)} ({n} seed{'s' if n != 1 else ''})" if n else "–",
+                "-" if paper[col] is None else fmt(paper[col], 2)]
+    return row

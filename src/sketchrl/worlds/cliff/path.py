@@ -290,4 +290,125 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
 
 def feature_size(nq: int, nv: int, num_look: int) -> int:
     """Length of a feature row (see :func:`write_features`)."""
-    return 6 + (nq - 7) + (nv - 6) + 6 + 7 + 2 * num_look + 1
+    return proprio_size(nq, nv) + 7 + 2 * num_look + 1
+
+
+def proprio_size(nq: int, nv: int) -> int:
+    """Length of the proprioceptive head of a feature row, shared by both feature sets."""
+    return 6 + (nq - 7) + (nv - 6) + 6
+
+
+@nb.njit(cache=True, inline="always")
+def _box_interval(ox, oy, ux, uy, cx, cy, ax, ay, half_len, half_wid):
+    """Ray ``o + t u`` against the rectangle centred at ``c`` with long axis ``a``: (t_in, t_out).
+
+    Slab method in the rectangle's frame; an empty interval has t_in > t_out.
+    """
+    rx = ox - cx
+    ry = oy - cy
+    t_in = -1e30
+    t_out = 1e30
+    for axis in range(2):
+        if axis == 0:
+            o = rx * ax + ry * ay
+            u = ux * ax + uy * ay
+            h = half_len
+        else:
+            o = -rx * ay + ry * ax
+            u = -ux * ay + uy * ax
+            h = half_wid
+        if abs(u) < 1e-12:
+            if abs(o) > h:
+                return 1.0, -1.0
+        else:
+            t1 = (-h - o) / u
+            t2 = (h - o) / u
+            if t1 > t2:
+                t1, t2 = t2, t1
+            if t1 > t_in:
+                t_in = t1
+            if t2 < t_out:
+                t_out = t2
+    return t_in, t_out
+
+
+@nb.njit(cache=True)
+def write_terrain_features(rows, qpos, qvel, points, dirs, lengths, nseg, top, half_width,
+                           ray_dirs, ray_range, clip, out):
+    """Features of the ``terrain`` set: proprioception, then the path as rays in the world frame.
+
+    Ray r starts at the torso's floor position and points along ``ray_dirs[r]``
+    (compass, world frame); its feature is the distance it runs on the path's
+    top surface (the union of the segment boxes, each reaching ``half_width``
+    past both ends) before it leaves it, capped at ``ray_range``; 0 off the path.
+    Nothing in this set names the goal or the next segment, so the end of a
+    segment at a corner looks like the end of a path to the subpolicy walking it.
+    """
+    nj = qpos.shape[1] - 7
+    nr = ray_dirs.shape[0]
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        qw = qpos[i, 3]
+        qx = qpos[i, 4]
+        qy = qpos[i, 5]
+        qz = qpos[i, 6]
+        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
+        hy = 2.0 * (qx * qy + qw * qz)
+        norm = np.sqrt(hx * hx + hy * hy)
+        if norm < 1e-9:
+            c, sn = 1.0, 0.0
+        else:
+            c, sn = hx / norm, hy / norm
+        f = 0
+        out[j, f] = qpos[i, 2] - top
+        out[j, f + 1] = 2.0 * (qx * qz + qw * qy)
+        out[j, f + 2] = 2.0 * (qy * qz - qw * qx)
+        out[j, f + 3] = 1.0 - 2.0 * (qx * qx + qy * qy)
+        out[j, f + 4] = c
+        out[j, f + 5] = sn
+        f += 6
+        for a in range(nj):
+            out[j, f + a] = qpos[i, 7 + a]
+        f += nj
+        for a in range(qvel.shape[1] - 6):
+            out[j, f + a] = qvel[i, 6 + a]
+        f += qvel.shape[1] - 6
+        vx = qvel[i, 0]
+        vy = qvel[i, 1]
+        out[j, f] = c * vx + sn * vy
+        out[j, f + 1] = -sn * vx + c * vy
+        out[j, f + 2] = qvel[i, 2]
+        out[j, f + 3] = qvel[i, 3]
+        out[j, f + 4] = qvel[i, 4]
+        out[j, f + 5] = qvel[i, 5]
+        f += 6
+        n = nseg[i]
+        px = qpos[i, 0]
+        py = qpos[i, 1]
+        for r in range(nr):
+            ux = ray_dirs[r, 0]
+            uy = ray_dirs[r, 1]
+            reach = 0.0
+            # grow the reach through every box the ray is inside of at the current reach
+            for _ in range(n):
+                grown = False
+                for k in range(n):
+                    cx = 0.5 * (points[i, k, 0] + points[i, k + 1, 0])
+                    cy = 0.5 * (points[i, k, 1] + points[i, k + 1, 1])
+                    t_in, t_out = _box_interval(px, py, ux, uy, cx, cy, dirs[i, k, 0], dirs[i, k, 1],
+                                                0.5 * lengths[i, k] + half_width, half_width)
+                    if t_in <= reach + 1e-9 and t_out > reach:
+                        reach = t_out
+                        grown = True
+                if not grown:
+                    break
+            if reach > ray_range:
+                reach = ray_range
+            out[j, f + r] = reach
+        f += nr
+        for a in range(f):
+            v = out[j, a]
+            if v > clip:
+                out[j, a] = clip
+            elif v < -clip:
+                out[j, a] = -clip

@@ -106,6 +106,14 @@ matters, clipped to [-10, 10]; no contact forces):
       projection (clamped at the goal), relative to the torso, heading frame
 45    1 if the torso is over the goal tile
 ====  ==================================================================
+
+With ``[cliff] features = "terrain"`` rows 28 onwards are ``terrain_rays``
+(8) distances instead, in the world frame: ray r points at angle 2 pi r / R
+from east (E, NE, N, ... SE) and measures how far the path's surface reaches
+from the torso's floor position, capped at ``terrain_range`` (4 m), 0 off
+the path. Nothing there names the goal or the next segment, so the corner at
+the end of a segment looks to the subpolicy walking it like the end of a
+path (docs/cliff.md, "Features").
 """
 
 from __future__ import annotations
@@ -135,6 +143,12 @@ PARTS = ("progress", "control", "alive", "fall")
 #: Python loop of ``mujoco.mj_step`` per copy, split over a thread pool (the
 #: pre-issue-12 path, kept for side-by-side measurements)
 STEPPERS = ("rollout", "mj_step")
+#: the features the policies read: ``path`` = proprioception and the nearest
+#: segment, the next segment, the goal and centre-line lookahead points in the
+#: heading frame (46 floats); ``terrain`` = proprioception and rays in the
+#: world frame measuring how far the path's surface reaches (28 + terrain_rays),
+#: which describe a corner and a goal alike (docs/cliff.md, "Features")
+FEATURE_SETS = ("path", "terrain")
 #: the state vector the world keeps per copy (time, qpos, qvel, act, mocap, plugin)
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -186,6 +200,19 @@ class CliffSettings:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise WorldFileError(path, "cliff.failed_stop_reward", f"expected a number, got {value!r}")
         self.failed_stop_reward = float(value)
+        #: which features the policies read, one of :data:`FEATURE_SETS` (default ``path``)
+        self.features = table.get("features", "path")
+        if self.features not in FEATURE_SETS:
+            raise WorldFileError(path, "cliff.features",
+                                 f"expected one of {', '.join(FEATURE_SETS)}, got {self.features!r}")
+        #: the ``terrain`` set's rays: how many (evenly spaced, the first pointing east) and their range (m)
+        self.terrain_rays = table.get("terrain_rays", 8)
+        if isinstance(self.terrain_rays, bool) or not isinstance(self.terrain_rays, int) or self.terrain_rays < 1:
+            raise WorldFileError(path, "cliff.terrain_rays", f"expected an integer >= 1, got {self.terrain_rays!r}")
+        value = table.get("terrain_range", 4.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise WorldFileError(path, "cliff.terrain_range", f"expected a number > 0, got {value!r}")
+        self.terrain_range = float(value)
         #: how the copies are stepped, one of :data:`STEPPERS` (default ``rollout``)
         self.stepper = table.get("stepper", "rollout")
         if self.stepper not in STEPPERS:
@@ -285,7 +312,13 @@ class CliffWorld(World):
         self._joint_high = base.jnt_range[hinges, 1].copy()
         self.start_qpos = self.qpos0.copy()
         self.start_qpos[self._joint_adr] = np.clip(self.qpos0[self._joint_adr], self._joint_low, self._joint_high)
-        self.feature_size = cliff_path.feature_size(self.nq, self.nv, cfg.lookahead_points)
+        if cfg.features == "terrain":
+            angles = 2 * np.pi * np.arange(cfg.terrain_rays) / cfg.terrain_rays
+            self.ray_dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+            self.feature_size = cliff_path.proprio_size(self.nq, self.nv) + cfg.terrain_rays
+        else:
+            self.ray_dirs = np.zeros((0, 2))
+            self.feature_size = cliff_path.feature_size(self.nq, self.nv, cfg.lookahead_points)
 
         self.task_lengths = spec.sketch_table()[1]
         self.task_dirs = np.zeros((len(spec.tasks), k, 2))
@@ -464,6 +497,11 @@ class CliffWorld(World):
     def write_features(self, out: np.ndarray, rows: np.ndarray | None = None) -> None:
         rows = self._all_rows if rows is None else np.asarray(rows)
         cfg = self.settings
+        if cfg.features == "terrain":
+            cliff_path.write_terrain_features(rows, self.qpos, self.qvel, self.points, self.dirs, self.lengths,
+                                              self.nseg, self.top, cfg.path_width / 2, self.ray_dirs,
+                                              cfg.terrain_range, self.feature_high, out)
+            return
         cliff_path.write_features(rows, self.qpos, self.qvel, self.points, self.dirs, self.lengths,
                                   self.cum, self.nseg, self.top, cfg.path_width / 2,
                                   cfg.lookahead_points, cfg.lookahead_spacing, self.feature_high, out)

@@ -181,6 +181,19 @@ def test_report_uses_the_last_full_round_says_budgets_coverage_spread_and_titles
     assert "agents compared" in titles[-1]
 
 
+def test_budget_table_compares_full_runs_at_their_common_budget_and_partial_runs_at_their_own(tmp_path):
+    from sketchrl.experiments import tables
+
+    full = _run(tmp_path, "full", 0, [0.2, 0.5, 0.9], [500, 1000, 1500], [1_000_000, 2_000_000, 3_000_000])
+    near = _run(tmp_path, "near", 0, [0.1, 0.4, 0.7], [500, 1000, 1500], [1_000_000, 2_000_000, 2_900_000],
+                agent="joint")
+    short = _run(tmp_path, "short", 0, [0.05], [500], [900_000], agent="option-critic")
+    table = tables.budget_table(runs.load_runs([full, near, short]))
+    assert "mean reward at 2,900,000 episodes" in table  # the short run does not drag it to 0.9M
+    assert "| full | Modular | paper | 3,000,000 | 0.500 | 0.900 |" in table  # reward_at: the last row <= 2.9M
+    assert "| short | Option-critic | paper | 900,000 | – (partial) | 0.050 |" in table
+
+
 # --- item 7: demo ------------------------------------------------------------------------------------
 def test_demo_in_a_log_says_to_use_gif_and_its_gifs_have_legend_and_caption(tmp_path, capsys):
     from PIL import Image

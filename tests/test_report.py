@@ -85,12 +85,12 @@ def test_report_writes_valid_figures_and_the_right_numbers(runs, tmp_path):
     assert "| 0.700 |" in maze and "| 0.79 |" in maze
     critic = next(line for line in lines if line.startswith("| none | craft-critic-none"))
     assert "| 0.200 | 0.200 | 0.41 | -0.210 |" in critic
-    # runs of different lengths are also compared at the budget all of them reached
+    # a run cut at half the budget does not pull the comparison down to its own: it is shown at its own
     short = write_run(tmp_path / "more", "maze-joint", "maze", "joint", {"room 1": 0.4, "room 2": 0.4}, rounds=2)
     md2 = build_report(load_runs([runs[4], short]), tmp_path / "r2").markdown
-    assert "| mean reward at 20,000 episodes |" in md2
-    # maze-modular after 2 of its 4 rounds: (0.4 + 0.3) / 2
-    assert "| maze-modular | Modular | paper | 0.350 |" in md2 and "| maze-joint | Joint | paper | 0.400 |" in md2
+    assert "| mean reward at 40,000 episodes |" in md2
+    assert "| maze-modular | Modular | paper | 40,000 | 0.700 | 0.700 |" in md2
+    assert "| maze-joint | Joint | paper | 20,000 | – (partial) | 0.400 |" in md2
     # per-task table: plank row shows each craft run's final value and the paper's 0.95
     plank = next(line for line in lines if line.startswith("| make plank |"))
     assert plank.split("|")[2].strip() == "0.900" and plank.rstrip(" |").endswith("0.95")

@@ -152,12 +152,26 @@ def common_budget(runs: Sequence[Run]) -> int:
     return min(r.final_episodes for r in runs)
 
 
+#: a run that trained fewer than this share of the longest run's episodes is *partial* in
+#: :func:`budget_table`: it is shown at its own budget and does not set the common one
+FULL_BUDGET_SHARE = 0.95
+
+
 def budget_table(runs: Sequence[Run]) -> str:
-    """Each run's mean reward at the episode count all of them reached (fair for partial runs)."""
-    common = common_budget(runs)
-    rows = [[run.name, reference.label(run.agent), run.variant or "paper", fmt(run.reward_at(common))]
+    """Each run's mean reward at the episode count every full-budget run reached, and at its own last round.
+
+    A run cut far short (below :data:`FULL_BUDGET_SHARE` of the longest) would pull
+    the common count down to its own and hide the longer runs' later rounds, so it
+    is left out of the common column and compared at its own budget.
+    """
+    longest = max(r.final_episodes for r in runs)
+    full = [r for r in runs if r.final_episodes >= FULL_BUDGET_SHARE * longest]
+    common = common_budget(full)
+    rows = [[run.name, reference.label(run.agent), run.variant or "paper", f"{run.final_episodes:,}",
+             fmt(run.reward_at(common)) if run in full else "– (partial)", fmt(run.final_mean_reward)]
             for run in runs]
-    return _markdown(["run", "agent", "variant", f"mean reward at {common:,} episodes"], rows)
+    return _markdown(["run", "agent", "variant", "episodes", f"mean reward at {common:,} episodes",
+                      "at its last full round"], rows)
 
 
 def ablation_table(runs: Sequence[Run], field: str) -> str:

@@ -38,17 +38,21 @@ def run(args: argparse.Namespace) -> int:
         return fail("eval", e)
 
     from sketchrl.spec import UnknownTaskError
+    from sketchrl.training import adaptation
     from sketchrl.training.evaluate import evaluate, format_table, load_run
 
     try:
-        loaded = load_run(args.run)
-        result = evaluate(loaded, args.tasks, args.episodes, args.seed, args.greedy, args.num_envs)
+        if adaptation.is_options_run(config):
+            loaded, result = _evaluate_options(config, args)
+        else:
+            loaded = load_run(args.run)
+            result = evaluate(loaded, args.tasks, args.episodes, args.seed, args.greedy, args.num_envs)
+            result["checkpoint_episodes"] = int(loaded.state["counters"]["episodes"])
     except (ValueError, FileNotFoundError, UnknownTaskError) as e:
         return fail("eval", e)
-    result["checkpoint_episodes"] = int(loaded.state["counters"]["episodes"])
     result["covers_all_tasks"] = set(result["tasks"]) == set(known)
     result["world_tasks"] = len(known)
-    print(f"{loaded.run_dir}: {loaded.config.agent} agent on {loaded.config.world}, "
+    print(f"{loaded.run_dir}: {config.agent} agent on {config.world}, "
           f"trained {result['checkpoint_episodes']} episodes; {args.episodes} episodes per task"
           f"{' (greedy)' if args.greedy else ''}")
     print(format_table(result))
@@ -56,3 +60,14 @@ def run(args: argparse.Namespace) -> int:
     paths = runs.write_eval(loaded.run_dir, result, key=key, out=args.out)
     print("wrote " + " and ".join(str(p) for p in paths))
     return 0
+
+
+def _evaluate_options(config, args: argparse.Namespace):
+    """An authors'-variant option-critic run: its controller (greedy) over its options, on its own tasks."""
+    from sketchrl.training import adaptation
+
+    if args.tasks:
+        raise ValueError("an option-critic run of --oc-variant authors is evaluated on its own tasks "
+                         "(leave out --tasks)")
+    trainer = adaptation.options_trainer(config, args.run, resume=True, save=False)
+    return trainer.loaded, trainer.evaluate(args.episodes, args.seed)

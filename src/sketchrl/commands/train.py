@@ -57,6 +57,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.resume:
             config = tr.load_run_config(args.resume, overrides)
+        else:
+            out = Path(args.out) if args.out else tr.default_run_dir(config)
+        from sketchrl.training import adaptation
+
+        if adaptation.is_options_run(config):
+            return _train_options(config, Path(args.resume) if args.resume else out, bool(args.resume))
+        if args.resume:
             t = tr.Trainer(config, args.resume, resume=True)
             if t.finished:
                 print(f"{args.resume}: already trained {t.episodes} episodes (budget {config.episodes}); "
@@ -67,11 +74,24 @@ def run(args: argparse.Namespace) -> int:
             if t.resume_note:
                 print(t.resume_note, flush=True)
         else:
-            out = Path(args.out) if args.out else tr.default_run_dir(config)
             t = tr.Trainer(config, out)
         print(f"run folder: {t.run_dir}", flush=True)
         t.train()
     except (ValueError, FileNotFoundError, FileExistsError, UnknownTaskError, NonFiniteError) as e:
         return fail("train", e)
     print(tr.summary(t))
+    return 0
+
+
+def _train_options(config, run_dir: Path, resume: bool) -> int:
+    """``--agent option-critic --oc-variant authors``: the controller over K fresh options (training/adaptation.py)."""
+    from sketchrl.training import adaptation
+
+    t = adaptation.options_trainer(config, run_dir, resume=resume)
+    if t.finished:
+        print(f"{run_dir}: already trained {t.episodes} episodes (budget {config.episodes}); raise --episodes to continue")
+        return 0
+    print(f"run folder: {run_dir}", flush=True)
+    t.train()
+    print(adaptation.adaptation_summary(run_dir))
     return 0

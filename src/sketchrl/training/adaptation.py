@@ -54,6 +54,7 @@ import numpy as np
 import torch
 
 from sketchrl.agents.base import Agent, SpecInfo
+from sketchrl.agents.config import default_options
 from sketchrl.agents.controller import (
     TERMINATE,
     DecisionReplay,
@@ -68,12 +69,14 @@ from sketchrl.rng import stream_seed
 from sketchrl.threads import pin_threads
 from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
+from sketchrl.training.curriculum import Curriculum
 from sketchrl.training.evaluate import LoadedRun, load_run
 from sketchrl.training.learner import LOSS_KEYS, Learner
 from sketchrl.training.metrics import MetricsLogger
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.returns import gather_episodes
 from sketchrl.training.sampler import Batch, env_seeds
+from sketchrl.training.trainer import agent_class_for, build_env, progress_line, resolve_progress, save_config
 
 ADAPT_DIR = "adapt"
 ADAPT_CONFIG = "adapt.json"
@@ -92,8 +95,10 @@ class SkillSet:
 
 
 def symbol_skills(agent: Agent, info: SpecInfo) -> SkillSet:
-    """Every sketch symbol's subpolicy is a skill (the modular agent)."""
-    return SkillSet(tuple(info.symbol_names), np.arange(info.num_symbols, dtype=np.int64))
+    """Every subpolicy of the modular agent is a skill: one per symbol it was built with (the world's sketch
+    symbols, or the options of :func:`fresh_options`)."""
+    own = getattr(agent, "info", info)
+    return SkillSet(tuple(own.symbol_names), np.arange(own.num_symbols, dtype=np.int64))
 
 
 #: agent name -> its skills, sequenced by the Q-learning controller
@@ -116,6 +121,10 @@ class AdaptConfig:
     batch_transitions: int = 2000
     iterations_per_round: int = 50
     train_skills: bool = True
+    #: draw the tasks with weights 1 - last round's reward + ``weight_floor`` (the authors' curriculum
+    #: weighting; option-critic as they ran it), instead of uniformly
+    task_weighting: bool = False
+    weight_floor: float = 0.01
     controller: dict[str, Any] = field(default_factory=lambda: dataclasses.asdict(QSettings()))
     threads: int = 1
     tensorboard: bool = True
@@ -134,6 +143,10 @@ class AdaptConfig:
                 raise ValueError(f"adapt: --{name.replace('_', '-')} must be an integer >= 1, got {value!r}")
         if not self.tasks:
             raise ValueError("adapt: --tasks must name at least one task")
+        if not isinstance(self.task_weighting, bool):
+            raise ValueError(f"adapt: task_weighting must be true or false, got {self.task_weighting!r}")
+        if not (isinstance(self.weight_floor, (int, float)) and self.weight_floor >= 0):
+            raise ValueError(f"adapt: weight_floor must be a number >= 0, got {self.weight_floor!r}")
         self.q_settings()
         return self
 
@@ -161,6 +174,64 @@ def retrain_config(source: TrainConfig, source_dir: Path | str, tasks: list[str]
     return cfg.validate()
 
 
+# --- option-critic as the authors ran it ---------------------------------------------
+def fresh_options(config: TrainConfig, run_dir: Path | str) -> LoadedRun:
+    """Untrained skills for ``--agent option-critic --oc-variant authors``: a modular agent with K subpolicies.
+
+    The authors' option-critic baseline (their ``ModularACInteractiveModel``,
+    the 'Opt-Crit' curve of Figure 4) is the adaptation machinery run from
+    scratch: K actor-critic subpolicies that end themselves with a learned STOP,
+    named ``option 0 .. K-1`` and tied to no sketch symbol, sequenced per task
+    by the Q-learning controller. The agent is the modular one built for K
+    symbols; its settings (hidden units, STOP bias, critic, learning rate) are
+    the run's.
+    """
+    modular = dataclasses.replace(config, agent="modular", oc_variant="bacon-precup")
+    k = config.options or default_options(config.world)
+    info = SpecInfo.from_env(build_env(modular, 1))
+    info = dataclasses.replace(info, num_symbols=k, symbol_names=tuple(f"option {i}" for i in range(k)))
+    agent = agent_class_for(modular)(info, modular.agent_config())
+    return LoadedRun(Path(run_dir), modular, agent, {"optimizer": Learner(agent, modular).optimizer.state_dict()})
+
+
+def options_adapt_config(config: TrainConfig, run_dir: Path | str, task_names: list[str]) -> AdaptConfig:
+    """The adaptation settings of an authors'-variant option-critic run: every training task, no sketch,
+    the run's budget, seed and threads; tasks weighted by reward unless ``--curriculum none``/``length``."""
+    hold = set(config.hold_out or ())
+    tasks = [t for t in (config.tasks or task_names) if t not in hold]
+    return AdaptConfig(source=str(run_dir), tasks=tasks, episodes=config.episodes, seed=config.seed,
+                       threads=config.threads, tensorboard=config.tensorboard,
+                       progress=resolve_progress(config.progress) == "bar",
+                       task_weighting=config.curriculum in ("weight", "length+weight"),
+                       weight_floor=config.weight_floor).validate()
+
+
+def is_options_run(config: TrainConfig) -> bool:
+    """Whether ``sketchrl train`` trains this config with :class:`AdaptationTrainer` (option-critic, authors)."""
+    return config.agent == "option-critic" and config.oc_variant == "authors"
+
+
+def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = False,
+                    save: bool = True) -> AdaptationTrainer:
+    """The trainer of an authors'-variant option-critic run in ``run_dir`` (config.json beside adapt.json;
+    ``save``: write config.json, as a new or resumed run does)."""
+    run_dir = Path(run_dir)
+    fresh = fresh_options(config, run_dir)
+    if resume:
+        adapt = AdaptConfig.load(run_dir / ADAPT_CONFIG)
+        adapt = dataclasses.replace(adapt, episodes=config.episodes, threads=config.threads,
+                                    progress=resolve_progress(config.progress) == "bar").validate()
+        trainer = AdaptationTrainer(adapt, run_dir, resume=True, loaded=fresh)
+    else:
+        env = fresh.make_env(1)
+        trainer = AdaptationTrainer(options_adapt_config(config, run_dir, list(env.spec.task_names)), run_dir,
+                                    loaded=fresh)
+    if save:
+        save_config(config, run_dir)
+    trainer.print_lines = resolve_progress(config.progress) == "lines"
+    return trainer
+
+
 # --- the adaptation trainer -------------------------------------------------------
 class AdaptationTrainer:
     """A Q-learning controller over a trained run's skills, learning tasks without a sketch."""
@@ -181,6 +252,8 @@ class AdaptationTrainer:
         self.tasks = list(config.tasks)
         env.set_task_weights(self.tasks)  # UnknownTaskError naming the world's tasks
         self.task_idx = env.spec.task_indices(self.tasks)
+        self.curriculum = Curriculum("weight" if config.task_weighting else "none", env.sketch_lengths.tolist(),
+                                     self.task_idx, weight_floor=config.weight_floor)
         self.info = SpecInfo.from_env(env)
         self.skills = SKILL_SETS[agent.name](agent, self.info)
         self.num_choices = len(self.skills) + 1
@@ -201,6 +274,8 @@ class AdaptationTrainer:
         self.wall_seconds = 0.0
         #: evaluation mode: greedy controller, no replay writes
         self._evaluating = False
+        #: print each round's line (``--progress lines``); every round's line also goes to train.log
+        self.print_lines = False
         self._buffers()
         if resume:
             self._restore(runs.load_checkpoint(self.out / runs.CHECKPOINT))
@@ -246,7 +321,7 @@ class AdaptationTrainer:
             "config": json.dumps(dataclasses.asdict(self.config)),
             "agent": self.agent.state_dict(),
             "optimizer": self.learner.optimizer.state_dict(),
-            "curriculum": {"tasks": self.tasks},
+            "curriculum": {"tasks": self.tasks, "weights": self.curriculum.state_dict()},
             "generator": self.generator.get_state(),
             "counters": {"round": self.round, "updates": self.updates, "episodes": self.episodes,
                          "transitions": self.transitions, "wall_seconds": self.wall_seconds},
@@ -259,6 +334,8 @@ class AdaptationTrainer:
         self.agent.load_state_dict(state["agent"])
         self.learner.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
+        if "weights" in state["curriculum"]:
+            self.curriculum.load_state_dict(state["curriculum"]["weights"])
         c = state["counters"]
         self.round, self.updates, self.episodes = int(c["round"]), int(c["updates"]), int(c["episodes"])
         self.transitions, self.wall_seconds = int(c["transitions"]), float(c["wall_seconds"])
@@ -294,6 +371,8 @@ class AdaptationTrainer:
 
     def _round(self, bar: Any) -> dict[str, Any]:
         self.round += 1
+        idx, weights = self.curriculum.weights()
+        self.env.set_task_weights([self.env.spec.task_names[i] for i in idx], weights.tolist())
         self._restart_all()
         nt = self.env.num_tasks
         reward_sum, reward_n = np.zeros(nt), np.zeros(nt)
@@ -339,8 +418,13 @@ class AdaptationTrainer:
             "timing": {"round": round(elapsed, 4)},
             "epsilon": epsilon(self.updates, self.settings),
         }
+        self.curriculum.end_round(np.where(reward_n > 0, reward_sum / np.maximum(reward_n, 1), np.nan))
         self.logger.write(row)  # type: ignore[arg-type]
         runs.save_checkpoint(self.out / runs.CHECKPOINT, self.state_dict())  # type: ignore[arg-type]
+        line = progress_line(row, self.config.episodes)
+        runs.append_log_line(self.out, line)
+        if self.print_lines:
+            print(line, flush=True)
         if bar is not None:
             bar.set_postfix_str(f"round {self.round} reward {row['mean_reward']:.3f} eps {row['epsilon']:.2f}")
         return row

@@ -1,0 +1,101 @@
+"""Option-critic as the authors ran it (``--oc-variant authors``): K fresh options under the Q controller."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from sketchrl.cli import main
+from sketchrl.training import adaptation as ad
+from sketchrl.training import runs
+from sketchrl.training.config import TrainConfig
+
+TASKS = ["make plank", "make stick"]
+
+
+def config(**kw) -> TrainConfig:
+    base = dict(world="craft", agent="option-critic", oc_variant="authors", tasks=TASKS, episodes=1500,
+                num_envs=16, threads=1, progress="off", tensorboard=False)
+    return TrainConfig(**{**base, **kw}).validate()
+
+
+def small(trainer: ad.AdaptationTrainer) -> ad.AdaptationTrainer:
+    trainer.config.batch_transitions, trainer.config.iterations_per_round = 400, 4
+    return trainer
+
+
+def test_the_options_are_k_fresh_subpolicies_tied_to_no_symbol(tmp_path):
+    t = ad.options_trainer(config(), tmp_path / "run")
+    assert t.skills.names == tuple(f"option {i}" for i in range(8))  # K = 8 on craft (the paper's)
+    assert t.num_choices == 9  # the options and "terminate"
+    assert t.agent.policies.num_symbols == 8  # one subpolicy per option, none per sketch symbol
+    assert t.tasks == TASKS and t.config.task_weighting  # the run's tasks, weighted by the default curriculum
+    saved = runs.read_config(tmp_path / "run")
+    assert saved.agent == "option-critic" and saved.oc_variant == "authors"
+    assert ad.options_trainer(config(options=3), tmp_path / "k3").skills.names == ("option 0", "option 1", "option 2")
+
+
+def test_tasks_are_drawn_by_one_minus_last_rounds_reward(tmp_path):
+    t = small(ad.options_trainer(config(), tmp_path / "run"))
+    row = t._round(None)
+    r = np.array([row["task_reward"][name] for name in TASKS])
+    idx, weights = t.curriculum.weights()
+    assert [t.env.spec.task_names[i] for i in idx] == TASKS
+    np.testing.assert_allclose(weights, 1 - r + 0.01)
+    t._round(None)  # the round draws with them
+    p = t.env.task_probabilities[t.task_idx]
+    np.testing.assert_allclose(p, (1 - r + 0.01) / (1 - r + 0.01).sum())
+
+
+def test_uniform_draws_without_the_weighting_curriculum(tmp_path):
+    t = small(ad.options_trainer(config(curriculum="none"), tmp_path / "run"))
+    assert not t.config.task_weighting
+    t._round(None)
+    np.testing.assert_allclose(t.env.task_probabilities[t.task_idx], [0.5, 0.5])
+
+
+def test_a_resumed_run_equals_the_uninterrupted_one(tmp_path):
+    whole = small(ad.options_trainer(config(episodes=900), tmp_path / "whole"))
+    rows = whole.train()
+    assert len(rows) >= 2
+    part = small(ad.options_trainer(config(episodes=rows[0]["episodes"]), tmp_path / "part"))
+    part.train()
+    resumed = small(ad.options_trainer(config(episodes=900), tmp_path / "part", resume=True))
+    resumed.train()
+    drop = ("wall_seconds", "episodes_per_second", "timing")
+    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "whole")]
+    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "part")]
+    assert a == b
+    assert torch.equal(whole.q.weight, resumed.q.weight)
+    for x, y in zip(whole.agent.state_dict().values(), resumed.agent.state_dict().values(), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_the_variant_belongs_to_option_critic():
+    with pytest.raises(ValueError, match="--oc-variant"):
+        TrainConfig(world="craft", agent="modular", oc_variant="authors").validate()
+    with pytest.raises(ValueError, match="--oc-variant"):
+        TrainConfig(world="craft", agent="option-critic", oc_variant="mine").validate()
+
+
+def test_cli_trains_resumes_evaluates_and_refuses_to_render(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--world", "craft", "--agent", "option-critic", "--oc-variant", "authors", "--tasks", *TASKS,
+            "--episodes", "300", "--num-envs", "16", "--progress", "lines", "--tensorboard", "false", "--out", str(run)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "round 1:" in out and "make plank" in out
+    assert (run / "train.log").read_text().startswith("round 1:")
+    before = len(runs.read_metrics(run))
+    assert main(["train", "--resume", str(run), "--episodes", "600", "--progress", "off"]) == 0
+    assert len(runs.read_metrics(run)) > before
+    assert main(["eval", str(run), "--episodes", "20"]) == 0
+    result = json.loads((run / "eval.json").read_text()) if (run / "eval.json").exists() else json.loads(
+        next((run / "eval").glob("*.json")).read_text())
+    assert set(result["tasks"]) == set(TASKS) and all(t["episodes"] >= 20 for t in result["tasks"].values())
+    capsys.readouterr()
+    assert main(["render", str(run), "--task", "make plank", "--out", str(tmp_path / "x.gif")]) != 0
+    assert "controller" in capsys.readouterr().err

@@ -102,3 +102,55 @@ def test_the_env_observes_the_terrain_set(tmp_path):
 def test_bad_terrain_settings_name_their_key(tmp_path, key, value):
     with pytest.raises(WorldFileError, match=f"cliff.{key}"):
         make_world("cliff", 1, world_file=terrain_file(tmp_path, **{key: value}))
+
+
+# --- the segment set: the path set, told which segment the sketch is on -------------------------
+def segment_env(tmp_path, tasks, features="segment", n=4):
+    return make_sketch_env("cliff", n, tasks=tasks, world_file=terrain_file(tmp_path, features=f'"{features}"'))
+
+
+def features_after_random_steps(env, steps=15, seed=0):
+    env.reset(seed=seed)
+    gen = np.random.default_rng(seed)
+    out = np.zeros((env.num_envs, env.world.feature_size), np.float32)
+    for _ in range(steps):
+        env.step({"control": gen.uniform(-1, 1, (env.num_envs, 8)), "stop": np.zeros(env.num_envs, np.int64)})
+    env.write_features(out)
+    return out
+
+
+def test_on_one_segment_paths_the_segment_set_is_the_path_set(tmp_path):
+    tasks = ["path 0", "path 1", "path 2", "path 3"]
+    a = features_after_random_steps(segment_env(tmp_path, tasks, "path"))
+    b = features_after_random_steps(segment_env(tmp_path, tasks, "segment"))
+    assert a.shape == b.shape == (4, 46)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_the_segment_set_describes_the_pointers_segment_as_the_end_of_the_path(tmp_path):
+    env = segment_env(tmp_path, ["path 18"], n=1)  # N then E
+    env.reset(seed=2)
+    w = env.world
+    corner = w.points[0, 1]
+    q = w.start_qpos.copy()
+    q[:2] = corner + np.array([0.4, -0.3])  # on the corner square, nearer the E segment (0.3 m) than the N one
+    q[2] = w.top + 0.55
+    w.set_state(0, q)
+    out = np.zeros((1, 46), np.float32)
+    env.write_features(out)
+    seg_dir, next_dir, lat, left, to_goal, on_end = out[0, 28:30], out[0, 30:32], out[0, 32], out[0, 33], out[0, 34], out[0, 45]
+    c, s = out[0, 4], out[0, 5]
+    north = np.array([s, c])  # world +y in the heading frame
+    np.testing.assert_allclose(seg_dir, north, atol=1e-5)  # segment 0 (N), though E is nearer
+    assert (next_dir == 0).all() and on_end == 1.0  # no next segment: its end square is where the path ends
+    assert left == pytest.approx(0.3, abs=1e-5) and to_goal == pytest.approx(0.3, abs=1e-5)  # to the N segment's end
+    assert lat == pytest.approx(-0.4, abs=1e-5)  # east of the N centre line: right, negative
+    env.pointer[0] = 1  # the N subpolicy STOPped: now the E segment, from its start
+    env.write_features(out)
+    assert out[0, 33] == pytest.approx(w.lengths[0, 1] - 0.4, abs=1e-4) and out[0, 45] == 0.0
+    assert out[0, 32] == pytest.approx(-0.3, abs=1e-5)  # south of the E centre line: right of east
+    path = segment_env(tmp_path, ["path 18"], "path", n=1)  # the path set: the nearest segment, the whole path
+    path.reset(seed=2)
+    path.world.set_state(0, q)
+    path.write_features(out)
+    np.testing.assert_allclose(out[0, 28:30], [c, -s], atol=1e-5)  # the E segment (nearer), whatever the pointer

@@ -166,6 +166,8 @@ class SketchVecEnv:
 
         self.task = np.zeros(n, np.int32)
         self.pointer = np.zeros(n, np.int32)
+        if not collapse_sketches:
+            world.bind_sketch_step(self.pointer)
         self.sub_steps = np.zeros(n, np.int32)
         self.t = np.zeros(n, np.int32)
         self.states = rng.seed_states(np.arange(n))

@@ -76,7 +76,13 @@ from sketchrl.training.metrics import MetricsLogger
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.returns import gather_episodes
 from sketchrl.training.sampler import Batch, env_seeds
-from sketchrl.training.trainer import agent_class_for, build_env, progress_line, resolve_progress, save_config
+from sketchrl.training.trainer import (
+    agent_class_for,
+    build_env,
+    progress_line,
+    resolve_progress,
+    save_config,
+)
 
 ADAPT_DIR = "adapt"
 ADAPT_CONFIG = "adapt.json"

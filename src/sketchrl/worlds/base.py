@@ -56,6 +56,12 @@ class World(ABC):
         self.spec = spec
         self.num_envs = int(num_envs)
 
+    def bind_sketch_step(self, step: np.ndarray) -> None:
+        """Called by the sketch layer with its (N,) pointer array (updated in place): the sketch step each copy
+        executes. A world whose features describe the current step's part of the task (the cliff's
+        ``segment`` features) keeps it; the others ignore it. Not called when sketches are collapsed."""
+        return None
+
     # --- simulation -----------------------------------------------------
     @abstractmethod
     def reset(self, mask: np.ndarray, tasks: np.ndarray, states: np.ndarray) -> None:

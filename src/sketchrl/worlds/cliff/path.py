@@ -201,10 +201,33 @@ def goal_flags(qpos, points, nseg, half_width, top, fall_height, out):
         out[i] = _on_goal(qpos, i, points, nseg, half_width) and not _fallen(qpos, i, top, fall_height)
 
 
+@nb.njit(cache=True, inline="always")
+def _project_on(px, py, points, dirs, lengths, cum, k, i):
+    """(arc length, segment, signed lateral offset) of the projection on segment ``k`` alone."""
+    dx = dirs[i, k, 0]
+    dy = dirs[i, k, 1]
+    rx = px - points[i, k, 0]
+    ry = py - points[i, k, 1]
+    along = rx * dx + ry * dy
+    if along < 0.0:
+        along = 0.0
+    elif along > lengths[i, k]:
+        along = lengths[i, k]
+    return cum[i, k] + along, k, dx * ry - dy * rx
+
+
 @nb.njit(cache=True)
 def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half_width,
-                   num_look, spacing, clip, out):
-    """Features of the copies ``rows`` into ``out`` (len(rows), F); layout in docs/cliff.md."""
+                   num_look, spacing, clip, out, steps):
+    """Features of the copies ``rows`` into ``out`` (len(rows), F); layout in docs/cliff.md.
+
+    ``steps[i] >= 0`` (the ``segment`` set): the path features describe segment
+    ``min(steps[i], n - 1)`` as if the path ended there -- the projection on it,
+    no next segment, the metres to its end as the metres to the goal, the
+    lookahead clamped at its end, the flag on its end square. On a one-segment
+    path that is exactly the ``path`` set. ``steps[i] < 0``: the ``path`` set
+    (the nearest segment, the whole path).
+    """
     nj = qpos.shape[1] - 7
     for j in range(rows.shape[0]):
         i = rows[j]
@@ -247,12 +270,18 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
         n = nseg[i]
         px = qpos[i, 0]
         py = qpos[i, 1]
-        s, k, lat = _project(px, py, points, dirs, lengths, cum, n, i)
+        local = steps[i] >= 0
+        if local:
+            s, k, lat = _project_on(px, py, points, dirs, lengths, cum, min(steps[i], n - 1), i)
+            end = k + 1  # the path ends, for these features, at the end of segment k
+        else:
+            s, k, lat = _project(px, py, points, dirs, lengths, cum, n, i)
+            end = n
         dx = dirs[i, k, 0]
         dy = dirs[i, k, 1]
         out[j, f] = c * dx + sn * dy
         out[j, f + 1] = -sn * dx + c * dy
-        if k + 1 < n:
+        if k + 1 < end:
             nx = dirs[i, k + 1, 0]
             ny = dirs[i, k + 1, 1]
             out[j, f + 2] = c * nx + sn * ny
@@ -262,15 +291,15 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
             out[j, f + 3] = 0.0
         out[j, f + 4] = lat
         out[j, f + 5] = cum[i, k + 1] - s
-        out[j, f + 6] = cum[i, n] - s
+        out[j, f + 6] = cum[i, end] - s
         f += 7
         # points on the centre line ahead, relative to the torso, heading frame
         for p in range(num_look):
             target = s + spacing * (p + 1)
-            if target > cum[i, n]:
-                target = cum[i, n]
+            if target > cum[i, end]:
+                target = cum[i, end]
             m = 0
-            while m + 1 < n and target > cum[i, m + 1]:
+            while m + 1 < end and target > cum[i, m + 1]:
                 m += 1
             along = target - cum[i, m]
             gx = points[i, m, 0] + along * dirs[i, m, 0] - px
@@ -278,7 +307,9 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
             out[j, f] = c * gx + sn * gy
             out[j, f + 1] = -sn * gx + c * gy
             f += 2
-        out[j, f] = 1.0 if _on_goal(qpos, i, points, nseg, half_width) else 0.0
+        on_end = (abs(qpos[i, 0] - points[i, end, 0]) <= half_width
+                  and abs(qpos[i, 1] - points[i, end, 1]) <= half_width)
+        out[j, f] = 1.0 if on_end else 0.0
         f += 1
         for a in range(f):
             v = out[j, a]

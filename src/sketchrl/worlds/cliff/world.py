@@ -145,10 +145,12 @@ PARTS = ("progress", "control", "alive", "fall")
 STEPPERS = ("rollout", "mj_step")
 #: the features the policies read: ``path`` = proprioception and the nearest
 #: segment, the next segment, the goal and centre-line lookahead points in the
-#: heading frame (46 floats); ``terrain`` = proprioception and rays in the
+#: heading frame (46 floats); ``segment`` = the same 46 floats describing the
+#: segment of the sketch step being executed as if the path ended there
+#: (equal to ``path`` on one-segment paths); ``terrain`` = proprioception and rays in the
 #: world frame measuring how far the path's surface reaches (28 + terrain_rays),
 #: which describe a corner and a goal alike (docs/cliff.md, "Features")
-FEATURE_SETS = ("path", "terrain")
+FEATURE_SETS = ("path", "segment", "terrain")
 #: the state vector the world keeps per copy (time, qpos, qvel, act, mocap, plugin)
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -355,6 +357,9 @@ class CliffWorld(World):
         self._terminated = np.zeros(n, bool)
         self._goal = np.zeros(n, bool)
         self._all_rows = np.arange(n)
+        #: the sketch layer's pointer (bind_sketch_step), read by the ``segment`` features; -1s: nearest segment
+        self._sketch_step: np.ndarray | None = None
+        self._nearest = np.full(n, -1, np.int32)
         self._pool: ThreadPoolExecutor | None = None
         self._control_space: gym.spaces.Box | None = None
         self._renderer: Any = None
@@ -502,9 +507,17 @@ class CliffWorld(World):
                                               self.nseg, self.top, cfg.path_width / 2, self.ray_dirs,
                                               cfg.terrain_range, self.feature_high, out)
             return
+        steps = self._sketch_step if cfg.features == "segment" and self._sketch_step is not None \
+            else self._nearest
         cliff_path.write_features(rows, self.qpos, self.qvel, self.points, self.dirs, self.lengths,
                                   self.cum, self.nseg, self.top, cfg.path_width / 2,
-                                  cfg.lookahead_points, cfg.lookahead_spacing, self.feature_high, out)
+                                  cfg.lookahead_points, cfg.lookahead_spacing, self.feature_high, out, steps)
+
+    def bind_sketch_step(self, step: np.ndarray) -> None:
+        """The ``segment`` features describe segment ``step[i]`` (the sketch layer's pointer) of copy i."""
+        if step.shape != (self.num_envs,):
+            raise ValueError(f"expected a sketch step per copy, shape ({self.num_envs},), got {step.shape}")
+        self._sketch_step = step
 
     def set_state(self, i: int, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
         """Put copy ``i``'s ant in a given state (tests, demos); the path stays."""

@@ -26,6 +26,9 @@ def test_tables_give_the_papers_final_means_under_our_task_names():
     indep = authors_runs.authors_run("maze", "independent")
     assert set(indep.l_max.tolist()) == {1.0}  # all ten tasks from the first round
     assert authors_runs.authors_run("cliff", "joint") is None
+    # the paper's option-critic numbers are the ends of the authors' unsup runs
+    assert abs(authors_runs.authors_run("craft", "option-critic").final_mean - 0.479) < 0.001
+    assert abs(authors_runs.authors_run("maze", "option-critic").final_mean - 0.589) < 0.001
 
 
 def test_round_table_matches_rounds():
@@ -53,3 +56,21 @@ def test_as_authors_presets():
     assert args[args.index("--sampler") + 1] == "episodes" and args[args.index("--num-envs") + 1] == "100"
     assert args[args.index("--forced-stop") + 1] == "authors"
     assert "--advance-weights" not in preset("maze-independent-authors").train_args()
+
+
+def test_option_critic_as_the_authors_ran_it_joins_figure_4_and_table_1_under_its_own_label(tmp_path):
+    from sketchrl.experiments.report import comparison_groups
+    from sketchrl.experiments.tables import agent_label, table1, table1_runs
+
+    tasks = {"make plank": 0.9, "make stick": 0.5}
+    modular = write_run(tmp_path, "craft-modular", "craft", "modular", tasks)
+    bacon = write_run(tmp_path, "craft-option-critic", "craft", "option-critic", {"make plank": 0.1},
+                      curriculum="weight")
+    theirs = write_run(tmp_path, "craft-option-critic-authors", "craft", "option-critic", {"make plank": 0.6},
+                       curriculum="weight", oc_variant="authors")
+    runs = [load_run(p) for p in (modular, bacon, theirs)]
+    assert agent_label(runs[2]) == "Option-critic, as the authors ran it" and agent_label(runs[1]) == "Option-critic"
+    assert [r.name for r in comparison_groups(runs, "craft")[""]] == [r.name for r in runs]  # one Figure 4a
+    full, _, settings = table1_runs(runs, "option-critic")
+    assert [r.name for r in full] == ["craft-option-critic-authors"] and settings == "authors'"
+    assert "| Option-critic, authors' settings | 0.600 (1 seed) | 0.47 |" in table1(runs)

@@ -33,6 +33,9 @@ AUTHORS_RUNS: dict[tuple[str, str], str] = {
     ("maze", "modular"): "light_modular",
     ("maze", "joint"): "light_joint-feat-plan",
     ("maze", "independent"): "light_indep",
+    # the paper's "Opt-Crit" curves (their figures notebook), runs of a model not in their published code
+    ("craft", "option-critic"): "craft_unsup_unordered",
+    ("maze", "option-critic"): "light_unsup_unordered",
 }
 
 #: tasks per world (the mean counts undrawn tasks as 0)

@@ -91,6 +91,8 @@ ROBUST: Mapping[str, Preset] = {
 AUTHORS_SETTINGS: Mapping[str, Mapping[str, str]] = {
     "joint": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors", "advance_weights": "uniform"},
     "independent": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors"},
+    # their "Opt-Crit": fresh options under the Q controller, every task weighted (docs/baselines-options.md)
+    "option-critic": {"oc_variant": "authors", "curriculum": "weight"},
 }
 
 #: the baselines as the authors ran them (their run tables: craft_joint-feat-plan, craft_indep,
@@ -99,7 +101,7 @@ AS_AUTHORS: Mapping[str, Preset] = {
     f"{world}-{agent}-authors": Preset(f"{world}-{agent}-authors", world, agent, dict(AUTHORS_SETTINGS[agent]),
                                        f"{fig}, sampled as the authors' runs")
     for world, fig in (("craft", "Figure 4a"), ("maze", "Figure 4b"))
-    for agent in ("joint", "independent")
+    for agent in ("joint", "independent", "option-critic")
 }
 
 #: the order to spend a small machine on (the trainer's own runs first cover craft-modular)

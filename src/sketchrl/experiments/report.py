@@ -67,6 +67,9 @@ def comparison_groups(runs: Sequence[Run], world: str) -> dict[str, list[Run]]:
         dev = run.deviations()
         if "curriculum" in dev and dev["curriculum"] == reference.PAPER_CURRICULUM.get(run.agent):
             dev.pop("curriculum")  # e.g. option-critic's weighting curriculum is its paper setting
+        for key, value in tables.AGENT_VARIANTS:
+            if str(dev.get(key)) == value:
+                dev.pop(key)  # another algorithm of the agent, drawn beside the others under its own label
         if run.world == world and "critic" not in dev and "curriculum" not in dev:
             groups.setdefault(" ".join(f"{k}={v}" for k, v in dev.items()), []).append(run)
     return groups
@@ -146,7 +149,7 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
                 title = f"{world}: {reference.label(compared[0].agent)} agent ({compared[0].name})"
             path = figures.plot_comparison(
                 compared, out / f"{name}.png", title + (f"\n{variant}" if variant else ""),
-                name_of=lambda r: reference.label(r.agent), reference_of=tables.run_reference,
+                name_of=tables.agent_label, reference_of=tables.run_reference,
                 overlay_of=authors_overlay)
             report.figures.append(path)
             md += [f"![{world} comparison {variant}]({path.name})", ""]

@@ -79,7 +79,7 @@ def summary_table(runs: Sequence[Run]) -> str:
         target = run.target_episodes
         progress = f"{run.final_episodes:,}" + (f" / {target:,}" if target else "")
         rows.append([
-            run.name, run.world, reference.label(run.agent), run.variant or "paper", str(run.seed),
+            run.name, run.world, agent_label(run), run.variant or "paper", str(run.seed),
             progress, fmt(run.final_mean_reward), fmt(run.eval_mean_reward()), fmt(ref, 2),
             fmt_gap(run.final_mean_reward, ref), f"{run.final_round} of {len(run.metrics)}",
             run.eval_coverage() or "–", fmt_seconds(run.wall_seconds),
@@ -119,7 +119,7 @@ def completion_table(runs: Sequence[Run]) -> str:
     for run in runs:
         ref = reference.CLIFF_COMPLETION.get(run.agent)
         measured = run.eval_mean_success()
-        rows.append([run.name, reference.label(run.agent), run.variant or "paper", f"{run.final_episodes:,}",
+        rows.append([run.name, agent_label(run), run.variant or "paper", f"{run.final_episodes:,}",
                      fmt(measured), fmt(ref, 2), fmt_gap(measured, ref)])
     return _markdown(["run", "agent", "variant", "episodes", "paths completed (eval)", "paper", "gap"], rows)
 
@@ -167,7 +167,7 @@ def budget_table(runs: Sequence[Run]) -> str:
     longest = max(r.final_episodes for r in runs)
     full = [r for r in runs if r.final_episodes >= FULL_BUDGET_SHARE * longest]
     common = common_budget(full)
-    rows = [[run.name, reference.label(run.agent), run.variant or "paper", f"{run.final_episodes:,}",
+    rows = [[run.name, agent_label(run), run.variant or "paper", f"{run.final_episodes:,}",
              fmt(run.reward_at(common)) if run in full else "– (partial)", fmt(run.final_mean_reward)]
             for run in runs]
     return _markdown(["run", "agent", "variant", "episodes", f"mean reward at {common:,} episodes",
@@ -217,6 +217,17 @@ def seed_spread_table(groups: Mapping[str, Sequence[Run]], label: str = "setting
                      fmt(sum(evals) / len(evals)) + f" (n={len(evals)})" if evals else "–", fmt(ref, 2),
                      fmt_gap(mean, ref)])
     return _markdown(header, rows)
+
+
+#: settings that name a different algorithm of the same ``--agent`` rather than a variant of its settings:
+#: (key, value) -> the suffix of the agent's label
+AGENT_VARIANTS: Mapping[tuple[str, str], str] = {("oc_variant", "authors"): "as the authors ran it"}
+
+
+def agent_label(run: Run) -> str:
+    """The agent's readable name, with its algorithm variant (``Option-critic, as the authors ran it``)."""
+    suffix = [text for (key, value), text in AGENT_VARIANTS.items() if str(run.config.get(key)) == value]
+    return ", ".join([reference.label(run.agent), *suffix])
 
 
 def settings_label(run: Run, ignore: Sequence[str] = ()) -> str:

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         tasks = args.tasks or source.hold_out
         if not tasks and not args.resume:
             raise ValueError(f"{args.run}: the run held no task out and --tasks was not given")
-        if source.agent in ad.RETRAINED and args.evaluate is not None:
+        if ad.retrains(source) and args.evaluate is not None:
             from sketchrl.training.evaluate import evaluate, format_table, load_run
             loaded = load_run(out)  # the retrained run is a training run folder
             learnt = loaded.config.tasks or list(tasks)
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
             print(format_table(result))
             print(f"wrote {runs.write_eval(out, result, out=out / 'eval.json')}")
             return 0
-        if source.agent in ad.RETRAINED:
+        if ad.retrains(source):
             if args.resume:
                 overrides = {k: v for k, v in (("episodes", args.episodes), ("threads", args.threads),
                                                ("progress", args.progress)) if v is not None}
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             t.train()
             print(ad.adaptation_summary(out))
             return 0
-        if source.agent not in ad.SKILL_SETS:
+        if source.agent not in ad.SKILL_SETS and not ad.is_options_run(source):
             raise ValueError(f"the {source.agent} agent has no adaptation (Table 1's '-'): it has no skills to "
                              f"sequence; agents that adapt: {', '.join((*ad.SKILL_SETS, *ad.RETRAINED))}")
         if args.evaluate is not None:

@@ -217,6 +217,25 @@ def is_options_run(config: TrainConfig) -> bool:
     return config.agent == "option-critic" and config.oc_variant == "authors"
 
 
+def load_source(run_dir: Path | str) -> LoadedRun:
+    """The trained agent an adaptation sequences: a run's agent, or an authors'-variant option-critic run's
+    options (its skills, their optimiser; its controller is not carried over, the new tasks get their own)."""
+    config = runs.read_config(run_dir)
+    if not is_options_run(config):
+        return load_run(run_dir)
+    state = runs.load_checkpoint(Path(run_dir) / runs.CHECKPOINT)
+    loaded = fresh_options(config, run_dir)
+    loaded.agent.load_state_dict(state["agent"])
+    loaded.agent.eval()
+    return LoadedRun(loaded.run_dir, loaded.config, loaded.agent, state)
+
+
+def retrains(source: TrainConfig) -> bool:
+    """Whether ``sketchrl adapt`` learns the new tasks by retraining the source run's agent (:data:`RETRAINED`)
+    rather than by sequencing its skills with the controller (an authors'-variant option-critic has skills)."""
+    return source.agent in RETRAINED and not is_options_run(source)
+
+
 def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = False,
                     save: bool = True) -> AdaptationTrainer:
     """The trainer of an authors'-variant option-critic run in ``run_dir`` (config.json beside adapt.json;
@@ -248,7 +267,7 @@ class AdaptationTrainer:
         self.settings = config.q_settings()
         self.out = Path(out)
         pin_threads(config.threads)
-        self.loaded = loaded if loaded is not None else load_run(config.source)
+        self.loaded = loaded if loaded is not None else load_source(config.source)
         agent = self.agent = self.loaded.agent
         if agent.name not in SKILL_SETS:
             raise ValueError(f"adapt: the {agent.name!r} agent has no skills to sequence "

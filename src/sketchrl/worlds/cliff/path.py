@@ -273,15 +273,18 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
         local = steps[i] >= 0
         if local:
             s, k, lat = _project_on(px, py, points, dirs, lengths, cum, min(steps[i], n - 1), i)
-            end = k + 1  # the path ends, for these features, at the end of segment k
+            # the path ends, for these features, at the end of segment k; showing the next segment
+            # and the metres to the real goal here breaks the one-segment STOP (docs/cliff.md)
+            end = ahead = k + 1
         else:
             s, k, lat = _project(px, py, points, dirs, lengths, cum, n, i)
             end = n
+            ahead = n
         dx = dirs[i, k, 0]
         dy = dirs[i, k, 1]
         out[j, f] = c * dx + sn * dy
         out[j, f + 1] = -sn * dx + c * dy
-        if k + 1 < end:
+        if k + 1 < ahead:
             nx = dirs[i, k + 1, 0]
             ny = dirs[i, k + 1, 1]
             out[j, f + 2] = c * nx + sn * ny
@@ -291,7 +294,7 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
             out[j, f + 3] = 0.0
         out[j, f + 4] = lat
         out[j, f + 5] = cum[i, k + 1] - s
-        out[j, f + 6] = cum[i, end] - s
+        out[j, f + 6] = cum[i, ahead] - s
         f += 7
         # points on the centre line ahead, relative to the torso, heading frame
         for p in range(num_look):

@@ -130,3 +130,28 @@ def test_the_gymnasium_env_reports_the_failed_stop_part():
     assert terminated and not info["completed"]
     assert info["reward_parts"]["failed_stop"] == -1.0
     assert sum(info["reward_parts"].values()) == pytest.approx(reward)
+
+
+def test_goal_max_speed_counts_the_goal_only_for_a_slow_ant(tmp_path):
+    from sketchrl.spec import WorldFileError
+    from sketchrl.worlds.registry import world_entry
+
+    text = world_entry("cliff").world_file_path().read_text()
+    path = tmp_path / "slow.toml"
+    path.write_text(text.replace('features = "path"', 'features = "path"\ngoal_max_speed = 1.0'))
+    env = make_sketch_env("cliff", 2, tasks=["path 0"], world_file=str(path))
+    env.reset(seed=1)
+    w = env.world
+    for i, vx in enumerate((0.8, 1.2)):  # horizontal speed 0.8 and 1.2 m/s over the goal tile
+        q = w.start_qpos.copy()
+        q[:2] = w.path_points(i)[-1]
+        q[2] = w.top + 0.55
+        v = np.zeros(w.nv)
+        v[0] = vx
+        w.set_state(i, q, v)
+    assert w.goal_reached(env.task).tolist() == [True, False]
+    r = env.step({"control": np.zeros((2, 8)), "stop": np.array([1, 1])})  # both STOP: only the slow one completes
+    assert r.completed.tolist() == [True, False]
+    path.write_text(text.replace('features = "path"', 'features = "path"\ngoal_max_speed = 0'))
+    with pytest.raises(WorldFileError, match="cliff.goal_max_speed"):
+        make_sketch_env("cliff", 1, world_file=str(path))

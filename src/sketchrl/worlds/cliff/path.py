@@ -195,10 +195,12 @@ def step_rewards(acting, qpos, control, points, dirs, lengths, cum, nseg, s, top
 
 
 @nb.njit(cache=True)
-def goal_flags(qpos, points, nseg, half_width, top, fall_height, out):
-    """Whether each copy's torso is over its goal tile and has not fallen."""
+def goal_flags(qpos, qvel, points, nseg, half_width, top, fall_height, max_speed, out):
+    """Whether each copy's torso is over its goal tile, has not fallen and moves at most ``max_speed`` (m/s,
+    horizontally; ``inf``: any speed)."""
     for i in range(out.shape[0]):
-        out[i] = _on_goal(qpos, i, points, nseg, half_width) and not _fallen(qpos, i, top, fall_height)
+        slow = qvel[i, 0] * qvel[i, 0] + qvel[i, 1] * qvel[i, 1] <= max_speed * max_speed
+        out[i] = _on_goal(qpos, i, points, nseg, half_width) and not _fallen(qpos, i, top, fall_height) and slow
 
 
 @nb.njit(cache=True, inline="always")

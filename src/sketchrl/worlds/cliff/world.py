@@ -202,6 +202,12 @@ class CliffSettings:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise WorldFileError(path, "cliff.failed_stop_reward", f"expected a number, got {value!r}")
         self.failed_stop_reward = float(value)
+        #: the goal holds only while the torso moves at most this fast (m/s, horizontally; absent: any
+        #: speed): a skill that ends at rest hands the next one an ant that can turn (docs/cliff.md)
+        value = table.get("goal_max_speed")
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0):
+            raise WorldFileError(path, "cliff.goal_max_speed", f"expected a number > 0, got {value!r}")
+        self.goal_max_speed = float("inf") if value is None else float(value)
         #: which features the policies read, one of :data:`FEATURE_SETS` (default ``path``)
         self.features = table.get("features", "path")
         if self.features not in FEATURE_SETS:
@@ -491,8 +497,8 @@ class CliffWorld(World):
 
     def goal_reached(self, tasks: np.ndarray) -> np.ndarray:
         cfg = self.settings
-        cliff_path.goal_flags(self.qpos, self.points, self.nseg, cfg.path_width / 2, self.top,
-                              cfg.fall_height, self._goal)
+        cliff_path.goal_flags(self.qpos, self.qvel, self.points, self.nseg, cfg.path_width / 2, self.top,
+                              cfg.fall_height, cfg.goal_max_speed, self._goal)
         return self._goal
 
     def reward_parts(self, i: int) -> dict[str, float]:

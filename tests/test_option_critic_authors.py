@@ -118,3 +118,21 @@ def test_held_out_tasks_are_adapted_to_with_the_trained_options(tmp_path, capsys
     loaded = ad.load_source(run)  # the options it sequences are the run's trained ones
     for name, value in trained.items():
         assert torch.equal(loaded.agent.state_dict()[name], value)
+
+
+def test_a_run_killed_between_checkpoints_resumes_from_the_last_one_exactly(tmp_path):
+    whole = small(ad.options_trainer(config(episodes=900), tmp_path / "whole"))
+    whole.train()
+    cut = small(ad.options_trainer(config(episodes=900), tmp_path / "cut"))
+    cut.config.checkpoint_seconds = 1e9  # only the first round writes one
+    cut._round(None)
+    cut._round(None)  # its row is logged, its state is not saved: the process dies here
+    cut.logger.close()
+    assert len(runs.read_metrics(tmp_path / "cut")) == 2
+    resumed = small(ad.options_trainer(config(episodes=900), tmp_path / "cut", resume=True))
+    assert resumed.round == 1
+    resumed.train()
+    drop = ("wall_seconds", "episodes_per_second", "timing")
+    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "whole")]
+    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "cut")]
+    assert a == b

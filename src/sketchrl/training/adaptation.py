@@ -131,6 +131,9 @@ class AdaptConfig:
     #: weighting; option-critic as they ran it), instead of uniformly
     task_weighting: bool = False
     weight_floor: float = 0.01
+    #: write the checkpoint after a round once this many seconds passed since the last one (and after the
+    #: last round): it holds the controller's replay, ~250 MB on craft, too much to rewrite every 3 s round
+    checkpoint_seconds: float = 60.0
     controller: dict[str, Any] = field(default_factory=lambda: dataclasses.asdict(QSettings()))
     threads: int = 1
     tensorboard: bool = True
@@ -149,6 +152,8 @@ class AdaptConfig:
                 raise ValueError(f"adapt: --{name.replace('_', '-')} must be an integer >= 1, got {value!r}")
         if not self.tasks:
             raise ValueError("adapt: --tasks must name at least one task")
+        if not (isinstance(self.checkpoint_seconds, (int, float)) and self.checkpoint_seconds >= 0):
+            raise ValueError(f"adapt: checkpoint_seconds must be a number >= 0, got {self.checkpoint_seconds!r}")
         if not isinstance(self.task_weighting, bool):
             raise ValueError(f"adapt: task_weighting must be true or false, got {self.task_weighting!r}")
         if not (isinstance(self.weight_floor, (int, float)) and self.weight_floor >= 0):
@@ -301,6 +306,7 @@ class AdaptationTrainer:
         self._evaluating = False
         #: print each round's line (``--progress lines``); every round's line also goes to train.log
         self.print_lines = False
+        self._saved_at = -math.inf  # the first round always writes one
         self._buffers()
         if resume:
             self._restore(runs.load_checkpoint(self.out / runs.CHECKPOINT))
@@ -445,7 +451,9 @@ class AdaptationTrainer:
         }
         self.curriculum.end_round(np.where(reward_n > 0, reward_sum / np.maximum(reward_n, 1), np.nan))
         self.logger.write(row)  # type: ignore[arg-type]
-        runs.save_checkpoint(self.out / runs.CHECKPOINT, self.state_dict())  # type: ignore[arg-type]
+        if self.finished or time.monotonic() - self._saved_at >= self.config.checkpoint_seconds:
+            runs.save_checkpoint(self.out / runs.CHECKPOINT, self.state_dict())  # type: ignore[arg-type]
+            self._saved_at = time.monotonic()
         line = progress_line(row, self.config.episodes)
         runs.append_log_line(self.out, line)
         if self.print_lines:

@@ -279,7 +279,8 @@ def adapted_tasks(folder: Path) -> list[str] | None:
 
 
 def adaptation_reward(run: Run) -> float | None:
-    """Mean reward over the adapted tasks in the last round of ``RUN/adapt`` (None without one)."""
+    """Mean reward over the adapted tasks in the last full round of ``RUN/adapt`` (None without one; a last
+    round the budget cut short holds a handful of episodes)."""
     folder = run.path / ADAPT_DIR
     path = folder / run_files.METRICS
     if not path.is_file():
@@ -287,10 +288,11 @@ def adaptation_reward(run: Run) -> float | None:
     rows = run_files.read_metrics(path, strict=False)
     if not rows:
         return None
-    table = rows[-1].get("task_reward") or {}
+    last = rows[run_files.last_full_round(rows)]
+    table = last.get("task_reward") or {}
     tasks = adapted_tasks(folder) or run.config.get("hold_out") or list(table)
     if not tasks:
-        return float(rows[-1]["mean_reward"])
+        return float(last["mean_reward"])
     return float(sum(table.get(t) or 0.0 for t in tasks) / len(tasks))
 
 

@@ -23,7 +23,7 @@ from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.evaluate import LoadedRun
 from sketchrl.training.learner import Learner
-from training_toy import WIDTH, register
+from training_toy import WIDTH, register, stable
 
 
 # --- the Q-learning pieces -------------------------------------------------------
@@ -159,8 +159,5 @@ def test_adaptation_resumes_exactly(monkeypatch, tmp_path):
     resumed = ad.AdaptationTrainer(adapt_config(400), tmp_path / "part", resume=True,
                                    loaded=scripted_run(monkeypatch, tmp_path))
     resumed.train()
-    drop = ("wall_seconds", "episodes_per_second", "timing")
-    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "whole")]
-    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "part")]
-    assert a == b
+    assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "part"))
     assert torch.equal(whole.q.weight, resumed.q.weight)

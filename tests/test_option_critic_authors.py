@@ -12,6 +12,7 @@ from sketchrl.cli import main
 from sketchrl.training import adaptation as ad
 from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
+from training_toy import stable
 
 TASKS = ["make plank", "make stick"]
 
@@ -65,10 +66,7 @@ def test_a_resumed_run_equals_the_uninterrupted_one(tmp_path):
     part.train()
     resumed = small(ad.options_trainer(config(episodes=900), tmp_path / "part", resume=True))
     resumed.train()
-    drop = ("wall_seconds", "episodes_per_second", "timing")
-    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "whole")]
-    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "part")]
-    assert a == b
+    assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "part"))
     assert torch.equal(whole.q.weight, resumed.q.weight)
     for x, y in zip(whole.agent.state_dict().values(), resumed.agent.state_dict().values(), strict=True):
         assert torch.equal(x, y)
@@ -132,7 +130,4 @@ def test_a_run_killed_between_checkpoints_resumes_from_the_last_one_exactly(tmp_
     resumed = small(ad.options_trainer(config(episodes=900), tmp_path / "cut", resume=True))
     assert resumed.round == 1
     resumed.train()
-    drop = ("wall_seconds", "episodes_per_second", "timing")
-    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "whole")]
-    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "cut")]
-    assert a == b
+    assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "cut"))

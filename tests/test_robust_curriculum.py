@@ -140,7 +140,7 @@ def test_golden_replay_of_committed_runs_reproduces_their_l_max(run_dir):
     """With the run's own settings (the defaults for the paper's runs); a ``restart`` row starts a fresh curriculum."""
     config = runs.read_config(run_dir)
     rows = runs.read_metrics(run_dir, strict=False)
-    if config.agent == "option-critic" and config.oc_variant == "authors":
+    if config.trains_options:
         # trained by the adaptation trainer: every task from the first round, no length to replay
         assert {row["l_max"] for row in rows} == {0}
         return

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             t.train()
             print(ad.adaptation_summary(out))
             return 0
-        if source.agent not in ad.SKILL_SETS and not ad.is_options_run(source):
+        if source.agent not in ad.SKILL_SETS and not source.trains_options:
             raise ValueError(f"the {source.agent} agent has no adaptation (Table 1's '-'): it has no skills to "
                              f"sequence; agents that adapt: {', '.join((*ad.SKILL_SETS, *ad.RETRAINED))}")
         if args.evaluate is not None:

@@ -38,11 +38,10 @@ def run(args: argparse.Namespace) -> int:
         return fail("eval", e)
 
     from sketchrl.spec import UnknownTaskError
-    from sketchrl.training import adaptation
     from sketchrl.training.evaluate import evaluate, format_table, load_run
 
     try:
-        if adaptation.is_options_run(config):
+        if config.trains_options:
             loaded, result = _evaluate_options(config, args)
         else:
             loaded = load_run(args.run)

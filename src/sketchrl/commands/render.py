@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--out must name a .gif file, got {args.out!r}")
         config = runs.read_config(args.run)
         check_task_names([args.task], world_task_names(config.world, config.world_file), config.world)
-        if config.agent == "option-critic" and config.oc_variant == "authors":
+        if config.trains_options:
             raise ValueError(f"{args.run}: render draws agents that act alone; an option-critic run of "
                              "--oc-variant authors acts through its controller (use sketchrl eval)")
     except (ValueError, FileNotFoundError) as e:

@@ -59,9 +59,7 @@ def run(args: argparse.Namespace) -> int:
             config = tr.load_run_config(args.resume, overrides)
         else:
             out = Path(args.out) if args.out else tr.default_run_dir(config)
-        from sketchrl.training import adaptation
-
-        if adaptation.is_options_run(config):
+        if config.trains_options:
             return _train_options(config, Path(args.resume) if args.resume else out, bool(args.resume))
         if args.resume:
             t = tr.Trainer(config, args.resume, resume=True)

@@ -82,6 +82,7 @@ from sketchrl.training.trainer import (
     progress_line,
     resolve_progress,
     save_config,
+    training_tasks,
 )
 
 ADAPT_DIR = "adapt"
@@ -208,25 +209,19 @@ def fresh_options(config: TrainConfig, run_dir: Path | str) -> LoadedRun:
 def options_adapt_config(config: TrainConfig, run_dir: Path | str, task_names: list[str]) -> AdaptConfig:
     """The adaptation settings of an authors'-variant option-critic run: every training task, no sketch,
     the run's budget, seed and threads; tasks weighted by reward unless ``--curriculum none``/``length``."""
-    hold = set(config.hold_out or ())
-    tasks = [t for t in (config.tasks or task_names) if t not in hold]
-    return AdaptConfig(source=str(run_dir), tasks=tasks, episodes=config.episodes, seed=config.seed,
+    return AdaptConfig(source=str(run_dir), tasks=training_tasks(config, task_names), episodes=config.episodes,
+                       seed=config.seed,
                        threads=config.threads, tensorboard=config.tensorboard,
                        progress=resolve_progress(config.progress) == "bar",
                        task_weighting=config.curriculum in ("weight", "length+weight"),
                        weight_floor=config.weight_floor).validate()
 
 
-def is_options_run(config: TrainConfig) -> bool:
-    """Whether ``sketchrl train`` trains this config with :class:`AdaptationTrainer` (option-critic, authors)."""
-    return config.agent == "option-critic" and config.oc_variant == "authors"
-
-
 def load_source(run_dir: Path | str) -> LoadedRun:
     """The trained agent an adaptation sequences: a run's agent, or an authors'-variant option-critic run's
     options (its skills, their optimiser; its controller is not carried over, the new tasks get their own)."""
     config = runs.read_config(run_dir)
-    if not is_options_run(config):
+    if not config.trains_options:
         return load_run(run_dir)
     state = runs.load_checkpoint(Path(run_dir) / runs.CHECKPOINT)
     loaded = fresh_options(config, run_dir)
@@ -238,7 +233,7 @@ def load_source(run_dir: Path | str) -> LoadedRun:
 def retrains(source: TrainConfig) -> bool:
     """Whether ``sketchrl adapt`` learns the new tasks by retraining the source run's agent (:data:`RETRAINED`)
     rather than by sequencing its skills with the controller (an authors'-variant option-critic has skills)."""
-    return source.agent in RETRAINED and not is_options_run(source)
+    return source.agent in RETRAINED and not source.trains_options
 
 
 def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = False,
@@ -253,9 +248,8 @@ def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = Fal
                                     progress=resolve_progress(config.progress) == "bar").validate()
         trainer = AdaptationTrainer(adapt, run_dir, resume=True, loaded=fresh)
     else:
-        env = fresh.make_env(1)
-        trainer = AdaptationTrainer(options_adapt_config(config, run_dir, list(env.spec.task_names)), run_dir,
-                                    loaded=fresh)
+        trainer = AdaptationTrainer(options_adapt_config(config, run_dir, list(fresh.agent.info.task_names)),
+                                    run_dir, loaded=fresh)
     if save:
         save_config(config, run_dir)
     trainer.print_lines = resolve_progress(config.progress) == "lines"

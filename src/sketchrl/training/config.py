@@ -253,6 +253,12 @@ class TrainConfig:
         need(self.ray is None or (isinstance(self.ray, str) and self.ray.strip() != ""), "ray", "must be 'local', 'auto' or a Ray address")
         return self
 
+    @property
+    def trains_options(self) -> bool:
+        """Whether the run is option-critic as the authors ran it, trained by the adaptation trainer
+        (``sketchrl.training.adaptation.options_trainer``) rather than the shared one."""
+        return self.agent == "option-critic" and self.oc_variant == "authors"
+
     def agent_config(self) -> AgentConfig:
         """The agent's settings taken from this config."""
         return AgentConfig(hidden=self.hidden, stop_bias=self.stop_bias, init=self.init, critic=self.critic,

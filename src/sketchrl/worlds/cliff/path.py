@@ -204,6 +204,61 @@ def goal_flags(qpos, qvel, points, nseg, half_width, top, fall_height, max_speed
 
 
 @nb.njit(cache=True, inline="always")
+def _write_proprio(qpos, qvel, i, top, out, j):
+    """Copy i's proprioceptive features into ``out[j, :proprio_size]`` (both feature sets start with them).
+
+    Returns ``(proprio_size, cos, sin)`` of the heading (the torso's x axis on the floor).
+    """
+    qw = qpos[i, 3]
+    qx = qpos[i, 4]
+    qy = qpos[i, 5]
+    qz = qpos[i, 6]
+    # torso x axis (heading) and z axis (up) in the world frame
+    hx = 1.0 - 2.0 * (qy * qy + qz * qz)
+    hy = 2.0 * (qx * qy + qw * qz)
+    norm = np.sqrt(hx * hx + hy * hy)
+    if norm < 1e-9:
+        c, sn = 1.0, 0.0
+    else:
+        c, sn = hx / norm, hy / norm
+    out[j, 0] = qpos[i, 2] - top
+    out[j, 1] = 2.0 * (qx * qz + qw * qy)
+    out[j, 2] = 2.0 * (qy * qz - qw * qx)
+    out[j, 3] = 1.0 - 2.0 * (qx * qx + qy * qy)
+    out[j, 4] = c
+    out[j, 5] = sn
+    f = 6
+    nj = qpos.shape[1] - 7
+    for a in range(nj):
+        out[j, f + a] = qpos[i, 7 + a]
+    f += nj
+    for a in range(qvel.shape[1] - 6):
+        out[j, f + a] = qvel[i, 6 + a]
+    f += qvel.shape[1] - 6
+    # linear velocity in the heading frame, angular velocity (torso frame)
+    vx = qvel[i, 0]
+    vy = qvel[i, 1]
+    out[j, f] = c * vx + sn * vy
+    out[j, f + 1] = -sn * vx + c * vy
+    out[j, f + 2] = qvel[i, 2]
+    out[j, f + 3] = qvel[i, 3]
+    out[j, f + 4] = qvel[i, 4]
+    out[j, f + 5] = qvel[i, 5]
+    return f + 6, c, sn
+
+
+@nb.njit(cache=True, inline="always")
+def _clip_row(out, j, width, clip):
+    """Clip ``out[j, :width]`` to [-clip, clip]."""
+    for a in range(width):
+        v = out[j, a]
+        if v > clip:
+            out[j, a] = clip
+        elif v < -clip:
+            out[j, a] = -clip
+
+
+@nb.njit(cache=True, inline="always")
 def _project_on(px, py, points, dirs, lengths, cum, k, i):
     """(arc length, segment, signed lateral offset) of the projection on segment ``k`` alone."""
     dx = dirs[i, k, 0]
@@ -230,63 +285,25 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
     path that is exactly the ``path`` set. ``steps[i] < 0``: the ``path`` set
     (the nearest segment, the whole path).
     """
-    nj = qpos.shape[1] - 7
     for j in range(rows.shape[0]):
         i = rows[j]
-        qw = qpos[i, 3]
-        qx = qpos[i, 4]
-        qy = qpos[i, 5]
-        qz = qpos[i, 6]
-        # torso x axis (heading) and z axis (up) in the world frame
-        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
-        hy = 2.0 * (qx * qy + qw * qz)
-        norm = np.sqrt(hx * hx + hy * hy)
-        if norm < 1e-9:
-            c, sn = 1.0, 0.0
-        else:
-            c, sn = hx / norm, hy / norm
-        f = 0
-        out[j, f] = qpos[i, 2] - top
-        out[j, f + 1] = 2.0 * (qx * qz + qw * qy)
-        out[j, f + 2] = 2.0 * (qy * qz - qw * qx)
-        out[j, f + 3] = 1.0 - 2.0 * (qx * qx + qy * qy)
-        out[j, f + 4] = c
-        out[j, f + 5] = sn
-        f += 6
-        for a in range(nj):
-            out[j, f + a] = qpos[i, 7 + a]
-        f += nj
-        for a in range(qvel.shape[1] - 6):
-            out[j, f + a] = qvel[i, 6 + a]
-        f += qvel.shape[1] - 6
-        # linear velocity in the heading frame, angular velocity (torso frame)
-        vx = qvel[i, 0]
-        vy = qvel[i, 1]
-        out[j, f] = c * vx + sn * vy
-        out[j, f + 1] = -sn * vx + c * vy
-        out[j, f + 2] = qvel[i, 2]
-        out[j, f + 3] = qvel[i, 3]
-        out[j, f + 4] = qvel[i, 4]
-        out[j, f + 5] = qvel[i, 5]
-        f += 6
+        f, c, sn = _write_proprio(qpos, qvel, i, top, out, j)
         n = nseg[i]
         px = qpos[i, 0]
         py = qpos[i, 1]
-        local = steps[i] >= 0
-        if local:
+        if steps[i] >= 0:
             s, k, lat = _project_on(px, py, points, dirs, lengths, cum, min(steps[i], n - 1), i)
             # the path ends, for these features, at the end of segment k; showing the next segment
             # and the metres to the real goal here breaks the one-segment STOP (docs/cliff.md)
-            end = ahead = k + 1
+            end = k + 1
         else:
             s, k, lat = _project(px, py, points, dirs, lengths, cum, n, i)
             end = n
-            ahead = n
         dx = dirs[i, k, 0]
         dy = dirs[i, k, 1]
         out[j, f] = c * dx + sn * dy
         out[j, f + 1] = -sn * dx + c * dy
-        if k + 1 < ahead:
+        if k + 1 < end:
             nx = dirs[i, k + 1, 0]
             ny = dirs[i, k + 1, 1]
             out[j, f + 2] = c * nx + sn * ny
@@ -296,7 +313,7 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
             out[j, f + 3] = 0.0
         out[j, f + 4] = lat
         out[j, f + 5] = cum[i, k + 1] - s
-        out[j, f + 6] = cum[i, ahead] - s
+        out[j, f + 6] = cum[i, end] - s
         f += 7
         # points on the centre line ahead, relative to the torso, heading frame
         for p in range(num_look):
@@ -315,13 +332,7 @@ def write_features(rows, qpos, qvel, points, dirs, lengths, cum, nseg, top, half
         on_end = (abs(qpos[i, 0] - points[i, end, 0]) <= half_width
                   and abs(qpos[i, 1] - points[i, end, 1]) <= half_width)
         out[j, f] = 1.0 if on_end else 0.0
-        f += 1
-        for a in range(f):
-            v = out[j, a]
-            if v > clip:
-                out[j, a] = clip
-            elif v < -clip:
-                out[j, a] = -clip
+        _clip_row(out, j, f + 1, clip)
 
 
 def feature_size(nq: int, nv: int, num_look: int) -> int:
@@ -380,44 +391,10 @@ def write_terrain_features(rows, qpos, qvel, points, dirs, lengths, nseg, top, h
     Nothing in this set names the goal or the next segment, so the end of a
     segment at a corner looks like the end of a path to the subpolicy walking it.
     """
-    nj = qpos.shape[1] - 7
     nr = ray_dirs.shape[0]
     for j in range(rows.shape[0]):
         i = rows[j]
-        qw = qpos[i, 3]
-        qx = qpos[i, 4]
-        qy = qpos[i, 5]
-        qz = qpos[i, 6]
-        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
-        hy = 2.0 * (qx * qy + qw * qz)
-        norm = np.sqrt(hx * hx + hy * hy)
-        if norm < 1e-9:
-            c, sn = 1.0, 0.0
-        else:
-            c, sn = hx / norm, hy / norm
-        f = 0
-        out[j, f] = qpos[i, 2] - top
-        out[j, f + 1] = 2.0 * (qx * qz + qw * qy)
-        out[j, f + 2] = 2.0 * (qy * qz - qw * qx)
-        out[j, f + 3] = 1.0 - 2.0 * (qx * qx + qy * qy)
-        out[j, f + 4] = c
-        out[j, f + 5] = sn
-        f += 6
-        for a in range(nj):
-            out[j, f + a] = qpos[i, 7 + a]
-        f += nj
-        for a in range(qvel.shape[1] - 6):
-            out[j, f + a] = qvel[i, 6 + a]
-        f += qvel.shape[1] - 6
-        vx = qvel[i, 0]
-        vy = qvel[i, 1]
-        out[j, f] = c * vx + sn * vy
-        out[j, f + 1] = -sn * vx + c * vy
-        out[j, f + 2] = qvel[i, 2]
-        out[j, f + 3] = qvel[i, 3]
-        out[j, f + 4] = qvel[i, 4]
-        out[j, f + 5] = qvel[i, 5]
-        f += 6
+        f = _write_proprio(qpos, qvel, i, top, out, j)[0]
         n = nseg[i]
         px = qpos[i, 0]
         py = qpos[i, 1]
@@ -441,10 +418,4 @@ def write_terrain_features(rows, qpos, qvel, points, dirs, lengths, nseg, top, h
             if reach > ray_range:
                 reach = ray_range
             out[j, f + r] = reach
-        f += nr
-        for a in range(f):
-            v = out[j, a]
-            if v > clip:
-                out[j, a] = clip
-            elif v < -clip:
-                out[j, a] = -clip
+        _clip_row(out, j, f + nr, clip)

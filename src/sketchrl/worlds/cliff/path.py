@@ -74,6 +74,23 @@ def draw_episodes(mask, tasks, states, task_dirs, task_lengths, seg_min, seg_max
 
 
 @nb.njit(cache=True, inline="always")
+def _on_segment(px, py, points, dirs, lengths, k, i):
+    """Segment k's clamped along-distance of the point, its squared distance from it, its signed lateral offset."""
+    dx = dirs[i, k, 0]
+    dy = dirs[i, k, 1]
+    rx = px - points[i, k, 0]
+    ry = py - points[i, k, 1]
+    along = rx * dx + ry * dy
+    if along < 0.0:
+        along = 0.0
+    elif along > lengths[i, k]:
+        along = lengths[i, k]
+    ex = rx - along * dx
+    ey = ry - along * dy
+    return along, ex * ex + ey * ey, dx * ry - dy * rx
+
+
+@nb.njit(cache=True, inline="always")
 def _project(px, py, points, dirs, lengths, cum, n, i):
     """(arc length, segment, signed lateral offset, left of the direction positive)."""
     best = np.inf
@@ -81,23 +98,12 @@ def _project(px, py, points, dirs, lengths, cum, n, i):
     best_k = 0
     best_lat = 0.0
     for k in range(n):
-        dx = dirs[i, k, 0]
-        dy = dirs[i, k, 1]
-        rx = px - points[i, k, 0]
-        ry = py - points[i, k, 1]
-        along = rx * dx + ry * dy
-        if along < 0.0:
-            along = 0.0
-        elif along > lengths[i, k]:
-            along = lengths[i, k]
-        ex = rx - along * dx
-        ey = ry - along * dy
-        d2 = ex * ex + ey * ey
+        along, d2, lat = _on_segment(px, py, points, dirs, lengths, k, i)
         if d2 < best:
             best = d2
             best_s = cum[i, k] + along
             best_k = k
-            best_lat = dx * ry - dy * rx
+            best_lat = lat
     return best_s, best_k, best_lat
 
 
@@ -261,16 +267,8 @@ def _clip_row(out, j, width, clip):
 @nb.njit(cache=True, inline="always")
 def _project_on(px, py, points, dirs, lengths, cum, k, i):
     """(arc length, segment, signed lateral offset) of the projection on segment ``k`` alone."""
-    dx = dirs[i, k, 0]
-    dy = dirs[i, k, 1]
-    rx = px - points[i, k, 0]
-    ry = py - points[i, k, 1]
-    along = rx * dx + ry * dy
-    if along < 0.0:
-        along = 0.0
-    elif along > lengths[i, k]:
-        along = lengths[i, k]
-    return cum[i, k] + along, k, dx * ry - dy * rx
+    along, _, lat = _on_segment(px, py, points, dirs, lengths, k, i)
+    return cum[i, k] + along, k, lat
 
 
 @nb.njit(cache=True)

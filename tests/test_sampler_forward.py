@@ -87,6 +87,7 @@ def test_fused_path_probabilities_within_1e5_and_the_same_draws(world, agent_cls
         u = np.zeros(n, np.float32)
         out = np.zeros(n, np.int64)
         fprobs = np.zeros((n, policy.num_actions), np.float64)
+        chosen = np.zeros(n, np.float32)
         sym = obs.symbol.numpy() if agent_cls is ModularAgent else np.zeros(n, np.int64)
         if agent_cls is ModularAgent:
             extra, extra_key = np.zeros((0, 1), np.float32), np.zeros(1, np.int64)
@@ -95,11 +96,13 @@ def test_fused_path_probabilities_within_1e5_and_the_same_draws(world, agent_cls
             extra_key = obs.task.numpy()
         if obs.sparse:
             fused_sparse(obs.active_indices.numpy(), obs.active_values.numpy(), obs.active_counts.numpy(), sym, f,
-                         npy["w1"], npy["b1"], sym, extra, extra_key, w2t, npy["b2"], sym, u, out, fprobs)
+                         npy["w1"], npy["b1"], sym, extra, extra_key, w2t, npy["b2"], sym, u, out, fprobs, chosen)
         else:
             fused_dense(obs.features.numpy(), sym, npy["w1"], npy["b1"], sym, extra, extra_key, w2t, npy["b2"],
-                        sym, u, out, fprobs)
+                        sym, u, out, fprobs, chosen)
         np.testing.assert_allclose(fprobs, probs, atol=1e-5, rtol=0)
+        # the drawn action's probability, as the off-policy correction reads it
+        np.testing.assert_allclose(chosen, fprobs[np.arange(n), out], rtol=1e-6)
     assert draws >= 1000
 
 

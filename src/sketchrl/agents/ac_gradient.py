@@ -17,6 +17,9 @@ scale s (1/N for ``loss_scale="mean"``, else 1)::
     dz_j  = s mu (A (p_j - [j = a]) + c_e p_j (log p_j + H))
     dV    = 2 s c_c (V - R)
 
+With ``behaviour`` probabilities mu_b (``--off-policy-correction truncated-is``) the
+actor's advantage is ``A * min(1, p_a / mu_b)`` (the weight detached).
+
 With ``moves`` entropy, H and its gradient cover the softmax over the world's
 actions alone (the STOP logit's entropy gradient is 0). Gradients land in the
 layouts :class:`~sketchrl.training.optim.LazyRMSprop` takes: the first layer's
@@ -33,6 +36,8 @@ import numpy as np
 import torch
 
 from sketchrl.agents.sparse import _sparse_row, _touched_rows
+
+_NO_BEHAVIOUR = np.zeros(0, np.float32)
 
 #: critic kinds the kernel reads: (per task, linear in the features)
 CRITIC_LAYOUT = {"state+task": (True, True), "state": (False, True), "task": (True, False), "none": (False, False)}
@@ -75,7 +80,7 @@ def _log_sum_exp(z, width):
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, returns, mask,
                w1, b1, w2t, b2, cw, cb, feature_size, critic_size, per_task, linear, moves,
-               scale, entropy_coef, critic_coef, position,
+               scale, entropy_coef, critic_coef, position, behaviour,
                g_w1, g_b1, g_w2t, g_b2, g_cw, g_cb, sums):
     hidden = b1.shape[1]
     num_actions = b2.shape[1]
@@ -83,7 +88,7 @@ def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, ret
     act = np.empty(hidden, np.float32)
     dpre = np.empty(hidden, np.float32)
     z = np.empty(num_actions, np.float64)
-    logp = np.empty(num_actions, np.float64)
+    prob = np.empty(num_actions, np.float64)  # exp(z - max z), unnormalised
     dz = np.empty(num_actions, np.float32)
     entropy_width = num_actions - 1 if moves else num_actions
     actor_sum = 0.0
@@ -119,26 +124,36 @@ def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, ret
                 g_cw[cbase + indices[b, k], 0] += values[b, k] * dv
         if not mask[b]:
             continue
-        # log-softmax over all actions (the policy) and over the entropy's actions
-        log_total = _log_sum_exp(z, num_actions)
+        # softmax over all actions (the policy) and over the entropy's actions, from one set of exps
+        top = z[0]
+        for j in range(1, num_actions):
+            top = max(top, z[j])
+        total = 0.0
+        entropy_total = 0.0
         for j in range(num_actions):
-            logp[j] = z[j] - log_total
+            e = np.exp(z[j] - top)
+            prob[j] = e
+            total += e
+            if j < entropy_width:
+                entropy_total += e
+        log_total = np.log(total) + top
+        elog_total = np.log(entropy_total) + top
         a = action[b]
         adv = err
-        actor_sum += -adv * logp[a]
-        elog_total = _log_sum_exp(z, entropy_width)
+        if behaviour.shape[0] > 0:
+            adv *= min(1.0, prob[a] / total / np.float64(behaviour[b]))
+        actor_sum += -adv * (z[a] - log_total)
         ent = 0.0
         for j in range(entropy_width):
-            lq = z[j] - elog_total
-            ent -= np.exp(lq) * lq
+            q = prob[j] / entropy_total
+            ent -= q * (z[j] - elog_total)
         entropy_sum += ent
         for j in range(num_actions):
-            g = adv * np.exp(logp[j])
+            g = adv * (prob[j] / total)
             if j == a:
                 g -= adv
             if j < entropy_width:
-                lq = z[j] - elog_total
-                g += entropy_coef * np.exp(lq) * (lq + ent)
+                g += entropy_coef * (prob[j] / entropy_total) * ((z[j] - elog_total) + ent)
             dz[j] = np.float32(scale * g)
         for j in range(num_actions):
             g_b2[m, j] += dz[j]
@@ -167,6 +182,7 @@ def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, ret
 def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action: torch.Tensor,
                  returns: torch.Tensor, actor_mask: torch.Tensor, *, scale: float, entropy_coef: float,
                  critic_coef: float, moves: bool, critic_counts: np.ndarray | None = None,
+                 behaviour_prob: torch.Tensor | None = None,
                  ) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
     """Losses (summed over the batch, unscaled) and each parameter's gradient.
 
@@ -178,7 +194,9 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
 
     ``critic_counts``: the critic reads only each row's first ``critic_counts[b]``
     entries (the joint agent's policy input appends the sketch code to the
-    features the critic sees); default: all of them.
+    features the critic sees); default: all of them. ``behaviour_prob``: the
+    sampling policy's probability of each row's action (the truncated-IS actor
+    weight, module docstring); None: no correction.
     """
     if critic.kind not in CRITIC_LAYOUT:
         raise ValueError(f"the fused ac kernel has no critic {critic.kind!r} "
@@ -214,6 +232,7 @@ def ac_gradients(policies: torch.nn.Module, critic: torch.nn.Module, obs, action
                policies.b2.detach().numpy(), cw, critic.bias.detach().numpy(), f, critic.feature_size,
                per_task, linear, moves,
                float(scale), float(entropy_coef), float(critic_coef), position,
+               _NO_BEHAVIOUR if behaviour_prob is None else behaviour_prob.numpy(),
                g_w1, g_b1, g_w2t, g_b2, g_cw, g_cb, sums)
     grads = {
         policies.w1: torch.sparse_coo_tensor(torch.from_numpy(rows)[None], torch.from_numpy(g_w1), w1.shape,

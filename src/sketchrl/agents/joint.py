@@ -26,6 +26,8 @@ weights, as in their code.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -156,7 +158,7 @@ class JointAgent(Agent):
         return self.critic(self.policy_input(obs) if self.critic_reads_sketch else obs)
 
     def ac_gradients(self, obs: ObsBatch, action: torch.Tensor, returns: torch.Tensor, actor_mask: torch.Tensor,
-                     **coefs: float) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
+                     **coefs: Any) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
         """The actor-critic losses and gradients in one kernel over the written-out policy input
         (``--learner fused``; the critic reads the features alone, or all of it when it reads the sketch)."""
         if self.critic_reads_sketch:

@@ -19,6 +19,7 @@ rows are in, with no per-row Python loop:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 from torch import nn
@@ -109,7 +110,7 @@ class ModularAgent(Agent):
         return self.critic(obs)
 
     def ac_gradients(self, obs: ObsBatch, action: torch.Tensor, returns: torch.Tensor, actor_mask: torch.Tensor,
-                     **coefs: float) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
+                     **coefs: Any) -> tuple[dict[str, float], dict[torch.Tensor, torch.Tensor]]:
         """The actor-critic losses and gradients in one kernel (``--learner fused``; :mod:`sketchrl.agents.ac_gradient`)."""
         return ac_gradients(self.policies, self.critic, obs, action, returns, actor_mask, **coefs)
 

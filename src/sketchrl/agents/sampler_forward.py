@@ -109,9 +109,10 @@ def draw_from_probs(probs, u, out):
 
 
 @nb.njit(cache=True, inline="always")
-def _softmax_draw(logit, u, probs_out, b):
+def _softmax_draw(logit, u, probs_out, chosen_out, b):
     """Float64 softmax of ``logit`` (written to ``probs_out[b]`` if it has rows) and the
-    inverse-CDF draw at ``u * total``; returns the action."""
+    inverse-CDF draw at ``u * total``; returns the action, whose probability goes to
+    ``chosen_out[b]`` if it has rows."""
     a_count = logit.shape[0]
     m = logit[0]
     for a in range(1, a_count):
@@ -132,7 +133,10 @@ def _softmax_draw(logit, u, probs_out, b):
         acc += logit[a]
         if acc <= x:
             n += 1
-    return min(n, a_count - 1)
+    n = min(n, a_count - 1)
+    if chosen_out.shape[0] > 0:
+        chosen_out[b] = logit[n] / total
+    return n
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -153,13 +157,14 @@ def _own_logits(row, w2t, s, b2, logit):
 
 @nb.njit(cache=True, nogil=True)
 def fused_sparse(indices, values, counts, offset_key, feature_size, w1, b1, bias_key, extra, extra_key,
-                 w2t, b2, symbol, u, out, probs_out):
+                 w2t, b2, symbol, u, out, probs_out, chosen_out):
     """One step of the modular (or joint) policy for sparse rows: actions into ``out``.
 
     Row b: ``h = relu(sparse(b) [+ extra[extra_key[b]]] + b1[bias_key[b]])`` (float32,
     the exact path's bits), the logits of its own symbol ``s = symbol[b]`` only
     (:func:`_own_logits`), a float64 softmax and the draw at ``u[b]``. ``probs_out``
-    (B, A) receives the probabilities when it has rows (tests).
+    (B, A) receives the probabilities when it has rows (tests), ``chosen_out`` (B,)
+    the drawn action's.
     """
     hidden = w1.shape[1]
     row = np.empty(hidden, np.float32)
@@ -169,11 +174,12 @@ def fused_sparse(indices, values, counts, offset_key, feature_size, w1, b1, bias
         _bias_relu(row, b1[bias_key[b]], extra, extra_key, b)
         s = symbol[b]
         _own_logits(row, w2t, s, b2, logit)
-        out[b] = _softmax_draw(logit, u[b], probs_out, b)
+        out[b] = _softmax_draw(logit, u[b], probs_out, chosen_out, b)
 
 
 @nb.njit(cache=True, nogil=True)
-def fused_dense(features, offset_key, w1, b1, bias_key, extra, extra_key, w2t, b2, symbol, u, out, probs_out):
+def fused_dense(features, offset_key, w1, b1, bias_key, extra, extra_key, w2t, b2, symbol, u, out, probs_out,
+                chosen_out):
     """:func:`fused_sparse` for dense rows (the maze): first layer
     ``features[b] @ w1[offset_key[b]*F : offset_key[b]*F + F]`` (the zero features skipped)."""
     feature_size = features.shape[1]
@@ -191,12 +197,13 @@ def fused_dense(features, offset_key, w1, b1, bias_key, extra, extra_key, w2t, b
                     row[h] += v * w1[base_f + f, h]
         _bias_relu(row, b1[bias_key[b]], extra, extra_key, b)
         _own_logits(row, w2t, symbol[b], b2, logit)
-        out[b] = _softmax_draw(logit, u[b], probs_out, b)
+        out[b] = _softmax_draw(logit, u[b], probs_out, chosen_out, b)
 
 
 # --- the agents' side -------------------------------------------------------------------------
 
 _NO_ROWS_F32 = np.zeros((0, 1), np.float32)
+_NO_CHOSEN = np.zeros(0, np.float32)
 _NO_KEYS = np.zeros(1, np.int64)
 
 
@@ -212,7 +219,8 @@ class SamplerForward:
     subpolicies keyed by ``obs.symbol``), False for the joint MLP (one symbol,
     plus the per-task sketch term ``sketch_code @ w1[F:]``). Call it with an
     :class:`ObsBatch` of torch views over the sampler's buffers, the row
-    uniforms (float32 (B,)) and the int64 action row to fill.
+    uniforms (float32 (B,)) and the int64 action row to fill; ``chosen`` (float32
+    (B,), optional) receives each drawn action's probability.
     """
 
     def __init__(self, policy: torch.nn.Module, per_symbol: bool, fused: bool, feature_size: int):
@@ -232,7 +240,7 @@ class SamplerForward:
         self._w2t = np.empty((width // actions, actions, hidden), np.float32)
         self._rows = rows
 
-    def __call__(self, obs: ObsBatch, u: np.ndarray, out: np.ndarray) -> None:
+    def __call__(self, obs: ObsBatch, u: np.ndarray, out: np.ndarray, chosen: np.ndarray | None = None) -> None:
         p = self.policy
         rows = len(obs)
         symbol = obs.symbol.numpy() if self.per_symbol else None
@@ -253,13 +261,15 @@ class SamplerForward:
             idx, val, cnt = obs.active_indices.numpy(), obs.active_values.numpy(), obs.active_counts.numpy()
             if self.fused:
                 fused_sparse(idx, val, cnt, key, self.feature_size, w1, b1, key, extra, extra_key, w2t, b2,
-                             symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32)
+                             symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32,
+                             _NO_CHOSEN if chosen is None else chosen)
                 return
             hidden_sparse(idx, val, cnt, key, self.feature_size, w1, b1, key, extra, extra_key, self._h.numpy())
             h = self._h
         elif self.fused:
             fused_dense(obs.features.numpy(), key, w1, b1, key, extra, extra_key, w2t, b2,
-                        symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32)
+                        symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32,
+                        _NO_CHOSEN if chosen is None else chosen)
             return
         else:
             with torch.no_grad():
@@ -271,4 +281,7 @@ class SamplerForward:
         else:
             gather_bias(self._every.numpy(), self._zero, p.num_actions, b2, self._logits.numpy())
         torch._softmax(self._logits, 1, False, out=self._probs)
-        draw_from_probs(self._probs.numpy(), u, out)
+        probs = self._probs.numpy()
+        draw_from_probs(probs, u, out)
+        if chosen is not None:
+            chosen[:] = probs[np.arange(rows), out]

@@ -44,6 +44,8 @@ ADVANCE_WEIGHTS = ("keep", "uniform")
 SAMPLER_FORWARDS = ("exact", "fused", "torch")
 #: how the learner computes the ac rule's loss and gradients
 LEARNER_KERNELS = ("torch", "fused")
+#: --off-policy-correction: none, or the actor term weighted by min(1, pi(a|s) / mu(a|s)) (mu: the sampling policy)
+OFF_POLICY_CORRECTIONS = ("none", "truncated-is")
 #: ``--progress`` values; the old booleans still work (true = bar, false = off)
 PROGRESS_MODES = ("auto", "bar", "lines", "off")
 
@@ -151,6 +153,7 @@ class TrainConfig:
     sampler_forward: str = _f("exact", "the sampler's policy forward + action draw: exact (numba kernels + torch's matmul and softmax; the same actions as torch bit for bit), fused (one numba kernel; agrees to float32 rounding, so runs differ from the default's), torch (the agent's torch forward)", choices=SAMPLER_FORWARDS)
     learner: str = _f("torch", "how the learner computes the ac update's gradients: torch (autograd over the agent's torch forward) or fused (one numba kernel over each row's own subpolicy, for the modular, independent and joint agents; agrees to float32 rounding, so runs differ from torch's)", choices=LEARNER_KERNELS)
     overlap: bool = _f(False, "sample the next batch in a second thread while the learner computes its gradient (the policy that samples is one update behind: batch i+1 comes from the weights before update i); off = the paper's synchronous update")
+    off_policy_correction: str = _f("none", "the ac rule's actor term for transitions sampled by an older policy (the streaming sampler's carried-over episodes, --overlap's one-update lag): none (the paper's) or truncated-is (each transition weighted by min(1, pi(a|s) / mu(a|s)), mu the probability the sampling policy gave the action; discrete agents, local samplers)", choices=OFF_POLICY_CORRECTIONS)
     # --- runtime
     threads: int = _f(1, "threads of torch's ops and of numba's parallel env kernels (1 is fastest here: the batches are small and the machine is shared; 2+ threads wait on each other when cores are busy)")
     tensorboard: bool = _f(True, "write TensorBoard events under tb/")
@@ -211,6 +214,12 @@ class TrainConfig:
              f"must be one of {', '.join(SAMPLER_FORWARDS)}")
         need(self.learner in LEARNER_KERNELS, "learner", f"must be one of {', '.join(LEARNER_KERNELS)}")
         need(self.learner == "torch" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
+        need(self.off_policy_correction in OFF_POLICY_CORRECTIONS, "off_policy_correction",
+             f"must be one of {', '.join(OFF_POLICY_CORRECTIONS)}")
+        need(self.off_policy_correction == "none" or (self.update == "ac" and self.ray is None
+                                                       and self.sampler == "stream"),
+             "off_policy_correction", "truncated-is corrects the ac rule under the local streaming sampler "
+             "(--update ac, --sampler stream, no --ray)")
         need(self.critic_init in CRITIC_INITS, "critic_init", f"must be one of {', '.join(CRITIC_INITS)}")
         need(self.critic_init == "zeros" or self.critic != "mlp", "critic_init",
              "unit-scaling is for the linear critics (state+task, state), not --critic mlp")

@@ -13,6 +13,11 @@ batch of transitions with Monte-Carlo returns R:
   of the non-STOP actions only) (forced stops get no gradient, but
   their episode's return already flowed into the earlier steps' R);
 * critic loss ``critic_coef * sum (R - V(s))^2`` over all transitions;
+* ``--off-policy-correction truncated-is``: the actor's advantage weighted by
+  ``min(1, pi(a|s) / mu(a|s))``, mu the probability the sampling policy gave
+  the action (the batch's ``behaviour_prob``): transitions whose action the
+  policy has since made less likely count less (the streaming sampler's
+  carried-over episodes and ``--overlap`` sample from older weights);
 * with ``loss_scale="mean"`` the sum is divided by the batch's transitions
   (the authors' code divides its summed gradient by D before clipping);
 * RMSProp, the global gradient norm clipped to ``grad_clip`` (the real norm);
@@ -62,17 +67,22 @@ class NonFiniteError(FloatingPointError):
 
 
 def actor_critic_losses(head: PolicyOutput, params: torch.Tensor, values: torch.Tensor, action: torch.Tensor,
-                        returns: torch.Tensor, actor_mask: torch.Tensor, entropy_actions: str = "all"
+                        returns: torch.Tensor, actor_mask: torch.Tensor, entropy_actions: str = "all",
+                        behaviour_prob: torch.Tensor | None = None,
                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(actor, critic, entropy)`` summed over the batch (actor and entropy over ``actor_mask``).
 
     ``entropy_actions="moves"``: the entropy of the non-STOP actions' softmax
     (:meth:`~sketchrl.agents.policy.CategoricalStop.move_entropy`) instead of the full one.
+    ``behaviour_prob``: the sampling policy's probability of each action; the
+    actor's advantage is then weighted by ``min(1, pi(a|s) / mu(a|s))`` (detached).
     """
     logp, entropy = head.log_prob_entropy(params, action)
     if entropy_actions == "moves":
         entropy = head.move_entropy(params)  # type: ignore[attr-defined]
     advantage = returns - values.detach()
+    if behaviour_prob is not None:
+        advantage = advantage * torch.clamp(torch.exp(logp.detach()) / behaviour_prob, max=1.0)
     mask = actor_mask.to(params.dtype)
     actor = -(logp * advantage * mask).sum()
     entropy = (entropy * mask).sum()
@@ -177,7 +187,8 @@ class Learner:
         params = self.agent.forward_policy(batch.obs)
         values = self.agent.value(batch.obs)
         actor, critic, entropy = actor_critic_losses(self.head, params, values, batch.action, batch.returns,
-                                                     batch.actor_mask, self.config.entropy_actions)
+                                                     batch.actor_mask, self.config.entropy_actions,
+                                                     self._behaviour(batch))
         loss = self._total(actor, critic, entropy)
         if self.config.loss_scale == "mean":
             loss = loss / max(batch.num_transitions, 1)
@@ -187,6 +198,15 @@ class Learner:
         return {"actor": actor.item() / n, "critic": critic.item() / n, "entropy": entropy.item() / n,
                 "grad_norm": norm}
 
+    def _behaviour(self, batch: Batch) -> torch.Tensor | None:
+        """The batch's behaviour probabilities when the run corrects for them, else None."""
+        if self.config.off_policy_correction == "none":
+            return None
+        if batch.behaviour_prob is None:
+            raise ValueError("--off-policy-correction truncated-is needs batches with behaviour probabilities "
+                             "(the local streaming sampler records them when its record_behaviour is set)")
+        return batch.behaviour_prob
+
     def _ac_fused(self, batch: Batch) -> dict[str, float]:
         """:meth:`_ac` with the loss and gradients from the agent's kernel (``--learner fused``)."""
         cfg = self.config
@@ -195,7 +215,8 @@ class Learner:
         scale = 1.0 / n if cfg.loss_scale == "mean" else 1.0
         sums, grads = self.agent.ac_gradients(  # type: ignore[attr-defined]
             batch.obs, batch.action, batch.returns, batch.actor_mask, scale=scale,
-            entropy_coef=cfg.entropy_coef, critic_coef=cfg.critic_coef, moves=cfg.entropy_actions == "moves")
+            entropy_coef=cfg.entropy_coef, critic_coef=cfg.critic_coef, moves=cfg.entropy_actions == "moves",
+            behaviour_prob=self._behaviour(batch))
         loss = scale * self._total(sums["actor"], sums["critic"], sums["entropy"])
         self.timers["learn_forward"] += time.perf_counter() - t0
         norm = self._step(loss, grads)

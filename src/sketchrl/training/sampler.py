@@ -8,7 +8,9 @@ draws the actions and converts them for the env.
 
 Per step the lockstep sampler does one observation write for all N copies, one
 agent forward, one draw and one env step; every buffer is allocated once.
-Steps go into a ring buffer (slot = global step % capacity, column = env
+With ``record_behaviour`` set it also keeps the probability the sampling
+policy gave each drawn action (``Batch.behaviour_prob``, for the learner's
+off-policy correction). Steps go into a ring buffer (slot = global step % capacity, column = env
 copy). A batch holds every transition of the episodes that *completed* during
 the call (at least ``min_transitions`` of them); episodes still running carry
 over to the next call.
@@ -64,6 +66,9 @@ class Batch:
     episode_completed: np.ndarray | None = None
     #: a stateful agent's per-step record, int64 (B, agent.record_width) (None for other agents)
     record: torch.Tensor | None = None
+    #: the probability the sampling policy gave each transition's action, float32 (B,)
+    #: (recorded when the sampler's ``record_behaviour`` is set; None otherwise)
+    behaviour_prob: torch.Tensor | None = None
 
     @property
     def num_transitions(self) -> int:
@@ -148,6 +153,9 @@ class LockstepSampler:
         self._u_np = self._u.numpy().reshape(n)
         self._fast = None
         self._fast_agent: Agent | None = None
+        #: keep the sampling policy's probability of every drawn action (Batch.behaviour_prob)
+        self.record_behaviour = False
+        self.prob_buf: np.ndarray | None = None
 
     # --- control -----------------------------------------------------------
     def set_task_weights(self, tasks: list[str], weights: list[float]) -> None:
@@ -181,12 +189,16 @@ class LockstepSampler:
     def _act(self, agent: Agent, slot: int):
         head = agent.policy_output
         fast = self._fast
+        chosen = None if self.prob_buf is None else self.prob_buf[slot]
         if fast is not None:
             torch.rand(self.n, 1, generator=self.generator, out=self._u)
-            fast(self.obs.view(slot), self._u_np, self.act_buf[slot])
+            fast(self.obs.view(slot), self._u_np, self.act_buf[slot], chosen)
             return head.env_action(self.act_buf[slot])
         params = agent.forward_policy(self.obs.view(slot))
         head.sample(params, self.generator, out=self._t_act[slot])
+        if chosen is not None:
+            logp, _ = head.log_prob_entropy(params, self._t_act[slot])
+            chosen[:] = logp.exp().numpy()
         return head.env_action(self.act_buf[slot])
 
     def _act_stateful(self, agent: StatefulAgent, slot: int):
@@ -221,6 +233,7 @@ class LockstepSampler:
             reward=torch.from_numpy(self.rew_buf[slots, cols]),
             episode_completed=self.completed_buf[ends % self.cap, envs],
             record=None if self._stateful is None else torch.from_numpy(self.rec_buf[slots, cols]),
+            behaviour_prob=None if self.prob_buf is None else torch.from_numpy(self.prob_buf[slots, cols]),
         )
 
     # --- sampling --------------------------------------------------------------
@@ -232,6 +245,14 @@ class LockstepSampler:
         stateful = self._stateful = agent if isinstance(agent, StatefulAgent) else None
         if stateful is not None:
             self._begin_stateful(stateful)
+        if self.record_behaviour:
+            if stateful is not None or not isinstance(agent.policy_output, CategoricalStop):
+                raise ValueError(f"the sampler records behaviour probabilities for discrete stateless agents; "
+                                 f"agent {agent.name!r} is not one (--off-policy-correction none)")
+            if self.prob_buf is None:
+                self.prob_buf = np.ones((self.cap, self.n), np.float32)
+        else:
+            self.prob_buf = None
         self._fast_forward(agent)
         env, cap, clock = self.env, self.cap, time.perf_counter
         done_envs: list[np.ndarray] = []

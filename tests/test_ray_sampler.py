@@ -116,7 +116,9 @@ def ray_local():
 @pytest.mark.slow
 def test_one_worker_equals_local_sampler(ray_local, tmp_path: Path) -> None:
     """With one Ray worker the run's metrics and weights are the local sampler's, bit for bit."""
-    local = Trainer(TrainConfig(**TINY, episodes=150), tmp_path / "local")
+    # the Ray sampler records no behaviour probabilities: auto resolves to the synchronous, uncorrected
+    # update there, so the local run is asked for the same
+    local = Trainer(TrainConfig(**TINY, episodes=150, overlap=False, off_policy_correction="none"), tmp_path / "local")
     local.train()
     remote = Trainer(TrainConfig(**TINY, episodes=150, ray="local", workers=1), tmp_path / "ray")
     remote.train()

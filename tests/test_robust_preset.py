@@ -27,12 +27,55 @@ def parse(*argv: str) -> TrainConfig:
     return config_from_args(parser.parse_args(list(argv)))
 
 
-def test_the_defaults_are_the_paper_preset_and_leave_every_new_option_off():
+def test_the_defaults_are_the_paper_preset_with_the_fast_corrected_update_and_leave_every_new_option_off():
     cfg = TrainConfig()
-    assert cfg.preset is None and SETTINGS_PRESETS["paper"] == {}
+    assert cfg.preset is None
     assert (cfg.advance_patience, cfg.advance_plateau, cfg.restart_below, cfg.entropy_actions) == (0, 0, 0.0, "all")
+    # the defaults compute the update with the fused kernels, overlapped and corrected where that applies;
+    # --preset paper computes it as the torch reference does (synchronous, uncorrected), all else equal
+    assert SETTINGS_PRESETS["paper"] == {"sampler_forward": "exact", "learner": "torch", "overlap": False,
+                                         "off_policy_correction": "none"}
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.off_policy_correction) == ("fused", "auto", None, "auto")
     paper = parse("--preset", "paper")
-    assert {**paper.to_dict(), "preset": None} == cfg.to_dict()
+    assert {**paper.to_dict(), "preset": None} == {**cfg.to_dict(), **SETTINGS_PRESETS["paper"]}
+
+
+def test_auto_settings_resolve_to_the_corrected_overlap_for_the_ac_agents_only():
+    from sketchrl.agents.continuous import GaussianModularAgent
+    from sketchrl.agents.joint import JointAgent
+    from sketchrl.agents.modular import ModularAgent
+    from sketchrl.agents.q_automaton import QAutomatonAgent
+
+    fast = ("fused", True, "truncated-is")
+    for cls in (ModularAgent, JointAgent):
+        r = TrainConfig().resolve(cls)
+        assert (r.learner, r.overlap, r.off_policy_correction) == fast, cls
+    assert TrainConfig().resolve(ModularAgent).resolve(ModularAgent) == TrainConfig().resolve(ModularAgent)
+    off = ("torch", False, "none")
+    for cfg, cls in ((TrainConfig(), QAutomatonAgent),                      # its own update rule
+                     (TrainConfig(world="cliff", update="ppo"), GaussianModularAgent),
+                     (TrainConfig(sampler="episodes"), ModularAgent)):       # fresh episodes: nothing lags
+        r = cfg.resolve(cls)
+        assert (r.overlap, r.off_policy_correction) == off[1:], cls
+    r = TrainConfig(sampler="episodes").resolve(ModularAgent)
+    assert r.learner == "fused"  # the kernel still applies
+    assert TrainConfig(critic="mlp").resolve(ModularAgent).learner == "torch"  # no kernel for an MLP critic
+    # explicit values are kept
+    r = TrainConfig(overlap=False, off_policy_correction="none", learner="torch").resolve(ModularAgent)
+    assert (r.learner, r.overlap, r.off_policy_correction) == off
+    r = TrainConfig(overlap=False).resolve(ModularAgent)
+    assert (r.overlap, r.off_policy_correction) == (False, "truncated-is")
+
+
+def test_a_run_records_what_auto_decided_and_an_old_config_reads_as_the_paper_update(tmp_path):
+    from sketchrl.training.config import LEGACY
+
+    for key, value in SETTINGS_PRESETS["paper"].items():
+        assert LEGACY[key] == value  # a config.json from before these settings ran the paper's update
+    out = tmp_path / "run"
+    assert main(["train", "--world", "craft", *SMALL, "--out", str(out)]) == 0
+    saved = json.loads((out / "config.json").read_text())
+    assert (saved["learner"], saved["overlap"], saved["off_policy_correction"]) == ("fused", True, "truncated-is")
 
 
 def test_robust_fills_its_fields_and_an_explicit_flag_overrides_one():
@@ -46,11 +89,11 @@ def test_robust_fills_its_fields_and_an_explicit_flag_overrides_one():
     assert cfg.lr == TrainConfig().lr  # fields the preset does not name keep the defaults
 
 
-def test_fast_turns_on_the_fused_kernels_keeps_the_synchronous_update_and_a_flag_overrides():
+def test_fast_names_the_fused_kernels_and_a_flag_overrides():
     cfg = parse("--preset", "fast")
-    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.preset) == ("fused", "fused", False, "fast")
-    cfg = parse("--preset", "fast", "--learner", "torch", "--overlap", "true")
-    assert (cfg.sampler_forward, cfg.learner, cfg.overlap) == ("fused", "torch", True)
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap, cfg.preset) == ("fused", "fused", None, "fast")
+    cfg = parse("--preset", "fast", "--learner", "torch", "--overlap", "false")
+    assert (cfg.sampler_forward, cfg.learner, cfg.overlap) == ("fused", "torch", False)
     given = set(SETTINGS_PRESETS["fast"]) | {"preset", "overlap"}
     assert {k: v for k, v in cfg.to_dict().items() if k not in given} == \
         {k: v for k, v in TrainConfig().to_dict().items() if k not in given}

@@ -15,6 +15,7 @@ from sketchrl.agents.policy import sample_categorical
 from sketchrl.agents.sampler_forward import fused_dense, fused_sparse
 from sketchrl.env import make_sketch_env
 from sketchrl.training import runs
+from sketchrl.training.config import SETTINGS_PRESETS
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.trainer import Trainer, resume
 from training_toy import stable, toy_configs
@@ -113,9 +114,11 @@ def toy(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize("agent", ["modular", "joint"])
 def test_exact_and_torch_forwards_give_identical_runs(toy, tmp_path, agent):
-    a = Trainer(toy(agent=agent, sampler_forward="torch"), tmp_path / "a")
+    paper = {**SETTINGS_PRESETS["paper"], "agent": agent}
+    assert paper["sampler_forward"] == "exact"
+    a = Trainer(toy(**{**paper, "sampler_forward": "torch"}), tmp_path / "a")
     a.train()
-    b = Trainer(toy(agent=agent), tmp_path / "b")
+    b = Trainer(toy(**paper), tmp_path / "b")
     b.train()
     assert stable(runs.read_metrics(tmp_path / "a")) == stable(runs.read_metrics(tmp_path / "b"))
     for p, q in zip(a.agent.parameters(), b.agent.parameters(), strict=True):

@@ -10,7 +10,7 @@ from pathlib import Path
 from sketchrl.experiments import reference
 from sketchrl.training import runs as run_files
 from sketchrl.training.config import SETTINGS_PRESETS
-from sketchrl.training.runs import DEFAULTS, Run
+from sketchrl.training.runs import DEFAULTS, NEUTRAL_KEYS, Run
 
 #: the adaptation folder inside a run (``sketchrl adapt``'s default ``--out``)
 ADAPT_DIR = "adapt"
@@ -249,8 +249,8 @@ def settings_label(run: Run, ignore: Sequence[str] = ()) -> str:
                 dev.pop(key, None)
             else:
                 dev[key] = held
-        if own:  # the empty preset (paper) is the defaults: its runs join the paper group
-            parts.append(f"preset {name}")
+        if any(k not in NEUTRAL_KEYS and v != DEFAULTS.get(k) for k, v in own.items()):
+            parts.append(f"preset {name}")  # paper (the reference) and fast (speed only) join the paper group
     parts += [f"{k}={v}" for k, v in dev.items()]
     return f"{reference.label(run.agent)}, {' '.join(parts) or 'paper'}"
 

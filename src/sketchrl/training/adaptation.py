@@ -281,7 +281,8 @@ class AdaptationTrainer:
         self.info = SpecInfo.from_env(env)
         self.skills = SKILL_SETS[agent.name](agent, self.info)
         self.num_choices = len(self.skills) + 1
-        run_cfg = dataclasses.replace(self.loaded.config, threads=config.threads)
+        # the skills learn from episodes their current weights sampled: nothing to correct
+        run_cfg = dataclasses.replace(self.loaded.config, threads=config.threads, off_policy_correction="none")
         agent.train()
         self.learner = Learner(agent, run_cfg)
         self.learner.optimizer.load_state_dict(self.loaded.state["optimizer"])

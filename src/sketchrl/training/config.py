@@ -43,21 +43,24 @@ ADVANCE_WEIGHTS = ("keep", "uniform")
 #: the sampler's policy forward paths (:mod:`sketchrl.training.sampler`)
 SAMPLER_FORWARDS = ("exact", "fused", "torch")
 #: how the learner computes the ac rule's loss and gradients
-LEARNER_KERNELS = ("torch", "fused")
-#: --off-policy-correction: none, or the actor term weighted by min(1, pi(a|s) / mu(a|s)) (mu: the sampling policy)
-OFF_POLICY_CORRECTIONS = ("none", "truncated-is")
+#: ``--learner`` values; auto = fused where the agent has the kernel (TrainConfig.resolve)
+LEARNER_KERNELS = ("auto", "torch", "fused")
+#: ``--off-policy-correction``: none, or the actor term weighted by min(1, pi(a|s) / mu(a|s)) (mu: the
+#: sampling policy); auto = truncated-is where it applies (TrainConfig.resolve)
+OFF_POLICY_CORRECTIONS = ("auto", "none", "truncated-is")
 #: ``--progress`` values; the old booleans still work (true = bar, false = off)
 PROGRESS_MODES = ("auto", "bar", "lines", "off")
 
 
 #: named settings presets (``sketchrl train --preset NAME``): field -> value. A preset fills these
 #: fields; flags given beside it override them; the run's config.json records the resulting
-#: values and the preset's name. ``paper`` is the defaults; ``robust`` adds a patience cap with a
+#: values and the preset's name. ``paper`` computes the paper's update as its torch reference
+#: would (synchronous, uncorrected, bit for bit the earlier defaults); ``robust`` adds a patience cap with a
 #: floor to the curriculum's advance rule, restarts a run whose first round collapses and flattens
-#: the task weights (floor 0.25) (docs/robust.md has the evidence behind each value); ``fast`` computes the paper's synchronous
-#: update with the fused kernels (equal to float32 rounding; docs/experiments.md, "Faster runs").
+#: the task weights (floor 0.25) (docs/robust.md has the evidence behind each value); ``fast`` names
+#: the fused kernels (the defaults' too; docs/experiments.md, "Faster runs").
 SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
-    "paper": {},
+    "paper": {"sampler_forward": "exact", "learner": "torch", "overlap": False, "off_policy_correction": "none"},
     "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3,
                "weight_floor": 0.25},
     "fast": {"sampler_forward": "fused", "learner": "fused"},
@@ -65,7 +68,8 @@ SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
 
 #: settings a config.json written before they existed ran with (its run resumes unchanged)
 LEGACY: dict[str, Any] = {"init": "torch", "loss_scale": "sum", "rmsprop_initial": 0.0, "rmsprop_eps": 1e-8,
-                          "curriculum_signal": "reward"}
+                          "curriculum_signal": "reward", "sampler_forward": "exact", "learner": "torch",
+                          "overlap": False, "off_policy_correction": "none"}
 
 
 def _f(default: Any, help: str, **kw: Any) -> Any:
@@ -150,10 +154,10 @@ class TrainConfig:
     forced_stop: str = _f("after-cap", "when the subtask cap forces STOP: after-cap (on the step after max_subtask_steps actions) or authors (the cap-th step of a subtask is the forced STOP: max_subtask_steps - 1 actions, as the authors' code)", choices=FORCED_STOPS)
     sampler: str = _f("stream", "stream (num_envs copies run continuously; a batch holds the episodes that completed, which may have started under older policies) or episodes (the authors': num_envs fresh episodes run to completion under the current policy each rollout, rollouts repeated until batch_transitions non-forced transitions exist, the first batch_transitions kept and the rest dropped; every sampled episode is counted)", choices=SAMPLERS)
     sparse: bool = _f(True, "feed sparse (active-index) features when the world and agent support them")
-    sampler_forward: str = _f("exact", "the sampler's policy forward + action draw: exact (numba kernels + torch's matmul and softmax; the same actions as torch bit for bit), fused (one numba kernel; agrees to float32 rounding, so runs differ from the default's), torch (the agent's torch forward)", choices=SAMPLER_FORWARDS)
-    learner: str = _f("torch", "how the learner computes the ac update's gradients: torch (autograd over the agent's torch forward) or fused (one numba kernel over each row's own subpolicy, for the modular, independent and joint agents; agrees to float32 rounding, so runs differ from torch's)", choices=LEARNER_KERNELS)
-    overlap: bool = _f(False, "sample the next batch in a second thread while the learner computes its gradient (the policy that samples is one update behind: batch i+1 comes from the weights before update i); off = the paper's synchronous update")
-    off_policy_correction: str = _f("none", "the ac rule's actor term for transitions sampled by an older policy (the streaming sampler's carried-over episodes, --overlap's one-update lag): none (the paper's) or truncated-is (each transition weighted by min(1, pi(a|s) / mu(a|s)), mu the probability the sampling policy gave the action; discrete agents, local samplers)", choices=OFF_POLICY_CORRECTIONS)
+    sampler_forward: str = _f("fused", "the sampler's policy forward + action draw: fused (one numba kernel; agrees with torch to float32 rounding), exact (numba kernels + torch's matmul and softmax; the same actions as torch bit for bit), torch (the agent's torch forward); agents without a kernel use torch", choices=SAMPLER_FORWARDS)
+    learner: str = _f("auto", "how the learner computes the ac update's gradients: torch (autograd over the agent's torch forward), fused (one numba kernel over each row's own subpolicy, for the modular, independent and joint agents with a linear critic; agrees to float32 rounding) or auto (fused where it applies, else torch)", choices=LEARNER_KERNELS)
+    overlap: bool | None = _f(None, "sample the next batch in a second thread while the learner computes its gradient (the policy that samples is one update behind: batch i+1 comes from the weights before update i); false = the paper's synchronous update; default auto: on where --off-policy-correction resolves to truncated-is")
+    off_policy_correction: str = _f("auto", "the ac rule's actor term for transitions sampled by an older policy (the streaming sampler's carried-over episodes, --overlap's one-update lag): none (the paper's), truncated-is (each transition weighted by min(1, pi(a|s) / mu(a|s)), mu the probability the sampling policy gave the action; discrete stateless agents under the local streaming sampler) or auto (truncated-is where it applies, else none)", choices=OFF_POLICY_CORRECTIONS)
     # --- runtime
     threads: int = _f(1, "threads of torch's ops and of numba's parallel env kernels (1 is fastest here: the batches are small and the machine is shared; 2+ threads wait on each other when cores are busy)")
     tensorboard: bool = _f(True, "write TensorBoard events under tb/")
@@ -213,17 +217,18 @@ class TrainConfig:
         need(self.sampler_forward in SAMPLER_FORWARDS, "sampler_forward",
              f"must be one of {', '.join(SAMPLER_FORWARDS)}")
         need(self.learner in LEARNER_KERNELS, "learner", f"must be one of {', '.join(LEARNER_KERNELS)}")
-        need(self.learner == "torch" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
+        need(self.learner != "fused" or self.update == "ac", "learner", "fused computes the ac rule only (use --update ac)")
+        need(self.overlap is None or isinstance(self.overlap, bool), "overlap", "must be true or false")
         need(self.off_policy_correction in OFF_POLICY_CORRECTIONS, "off_policy_correction",
              f"must be one of {', '.join(OFF_POLICY_CORRECTIONS)}")
-        need(self.off_policy_correction == "none" or (self.update == "ac" and self.ray is None
-                                                       and self.sampler == "stream"),
+        need(self.off_policy_correction != "truncated-is" or (self.update == "ac" and self.ray is None
+                                                               and self.sampler == "stream"),
              "off_policy_correction", "truncated-is corrects the ac rule under the local streaming sampler "
              "(--update ac, --sampler stream, no --ray)")
         need(self.critic_init in CRITIC_INITS, "critic_init", f"must be one of {', '.join(CRITIC_INITS)}")
         need(self.critic_init == "zeros" or self.critic != "mlp", "critic_init",
              "unit-scaling is for the linear critics (state+task, state), not --critic mlp")
-        need(self.learner == "torch" or self.critic != "mlp", "learner", "fused has no kernel for --critic mlp (use --learner torch)")
+        need(self.learner != "fused" or self.critic != "mlp", "learner", "fused has no kernel for --critic mlp (use --learner torch)")
         need(0 <= self.gae_lambda <= 1, "gae_lambda", "must be in [0, 1]")
         need(0 < self.ppo_clip < 1, "ppo_clip", "must be in (0, 1)")
         need(self.sac_utd > 0, "sac_utd", "must be > 0")
@@ -261,6 +266,30 @@ class TrainConfig:
         need(self.workers <= self.num_envs, "workers", f"must be <= --num-envs ({self.num_envs}), each worker steps a share of the copies")
         need(self.ray is None or (isinstance(self.ray, str) and self.ray.strip() != ""), "ray", "must be 'local', 'auto' or a Ray address")
         return self
+
+    def resolve(self, agent_cls: type) -> TrainConfig:
+        """A copy with the ``auto`` settings decided for agents of ``agent_cls`` (a run's config.json
+        records the outcome, so a resumed run never re-decides).
+
+        ``--learner auto``: fused where the agent has the kernel (``ac_gradients``), the rule is ac
+        and the critic linear. ``--off-policy-correction auto``: truncated-is for agents trained by
+        the ac rule with a discrete stateless policy (modular, independent, joint) under the local
+        streaming sampler, else none. ``--overlap`` unset: on exactly where the correction is.
+        """
+        from sketchrl.agents.ac_gradient import CRITIC_LAYOUT
+
+        ac = self.update == "ac" and not getattr(agent_cls, "update_rule", "")
+        corrects = (ac and getattr(agent_cls, "action_kind", "discrete") == "discrete"
+                    and not hasattr(agent_cls, "reset_memory") and self.ray is None and self.sampler == "stream")
+        changes: dict[str, Any] = {}
+        if self.learner == "auto":
+            fused = ac and hasattr(agent_cls, "ac_gradients") and self.critic in CRITIC_LAYOUT
+            changes["learner"] = "fused" if fused else "torch"
+        if self.off_policy_correction == "auto":
+            changes["off_policy_correction"] = "truncated-is" if corrects else "none"
+        if self.overlap is None:
+            changes["overlap"] = corrects and changes.get("off_policy_correction", self.off_policy_correction) == "truncated-is"
+        return dataclasses.replace(self, **changes) if changes else self
 
     @property
     def trains_options(self) -> bool:

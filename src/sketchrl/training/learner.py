@@ -114,6 +114,9 @@ class Learner:
         if config.update == "ppo" and agent.action_kind != "continuous":
             raise ValueError(f"config: --update ppo is for continuous worlds; {config.world!r} is "
                              f"{agent.action_kind} (use --update ac)")
+        #: an undecided correction applies to the batches that carry behaviour probabilities
+        self._correct_if_recorded = config.off_policy_correction == "auto"
+        config = config.resolve(type(agent))  # its auto settings, if the caller left them undecided
         self.agent = agent
         self.head = agent.policy_output
         self.config = config
@@ -203,6 +206,8 @@ class Learner:
         if self.config.off_policy_correction == "none":
             return None
         if batch.behaviour_prob is None:
+            if self._correct_if_recorded:
+                return None
             raise ValueError("--off-policy-correction truncated-is needs batches with behaviour probabilities "
                              "(the local streaming sampler records them when its record_behaviour is set)")
         return batch.behaviour_prob

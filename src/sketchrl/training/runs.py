@@ -71,7 +71,7 @@ from typing import Any, TypedDict, get_type_hints
 
 import numpy as np
 
-from sketchrl.training.config import TrainConfig
+from sketchrl.training.config import SETTINGS_PRESETS, TrainConfig
 
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
@@ -622,12 +622,15 @@ def _first_line(error: BaseException) -> str:
 
 
 # --- analysis --------------------------------------------------------------------
-#: the trainer's defaults (the paper's settings)
-DEFAULTS: dict[str, Any] = TrainConfig().to_dict()
+#: the paper's settings: the trainer's defaults with the paper's synchronous, uncorrected update
+#: (``--preset paper``); a run's variant is what it sets differently
+DEFAULTS: dict[str, Any] = {**TrainConfig().to_dict(), **SETTINGS_PRESETS["paper"]}
 DEFAULT_CRITIC: str = DEFAULTS["critic"]
 DEFAULT_CURRICULUM: str = DEFAULTS["curriculum"]
 #: config keys that name the run or only change its speed, never a "variant"
-NEUTRAL_KEYS = frozenset({"world", "agent", "seed", "episodes", "progress", "tensorboard", "threads", "ray", "workers"})
+#: (sampler_forward and learner: the same arithmetic to float32 rounding)
+NEUTRAL_KEYS = frozenset({"world", "agent", "seed", "episodes", "progress", "tensorboard", "threads", "ray", "workers",
+                          "sampler_forward", "learner"})
 
 
 def _number(value: Any) -> float:

@@ -161,10 +161,10 @@ class Trainer:
     """Trains one agent in one run folder; :meth:`train` runs to the episode budget."""
 
     def __init__(self, config: TrainConfig, run_dir: Path | str, resume: bool = False):
-        self.config = config.validate()
+        cls = agent_class_for(config.validate())
+        self.config = config = config.resolve(cls)  # config.json records what auto decided
         self.run_dir = Path(run_dir)
         pin_threads(config.threads)
-        cls = agent_class_for(config)
         self.env = build_env(config, config.num_envs, cls)
         spec = self.env.spec
         train_tasks = config.tasks if not config.hold_out else training_tasks(config, list(spec.task_names))

@@ -7,7 +7,7 @@ all-symbols second layer, a gather, softmax, cumsum, the draw), each with a
 few microseconds of dispatch. Two replacements, both reading the weights the
 learner updates in place (numpy views of the parameters, no copies):
 
-* **exact** (the default): the same arithmetic as the torch path, bit for
+* **exact** (``--preset paper``): the same arithmetic as the torch path, bit for
   bit. The elementwise and sequential parts run in numba kernels written with
   torch's order of float32 operations (the sparse first layer + bias + ReLU,
   the gather of the row's symbol + bias, the inverse-CDF draw with torch's
@@ -17,7 +17,7 @@ learner updates in place (numpy views of the parameters, no copies):
   (``torch._softmax`` into a buffer). So the same uniforms give the same
   actions as :func:`sketchrl.agents.policy.sample_categorical`, and a run's
   metrics do not change (``tests/test_sampler_forward.py``).
-* **fused** (``--fused-sampler``): one numba kernel per step over all rows:
+* **fused** (the default): one numba kernel per step over all rows:
   sparse (or dense) first layer, ReLU, only the row's own symbol's logits (1/S
   of the second layer's work), a float64 softmax and the draw. Its
   probabilities equal torch's to float32 rounding (< 1e-5) and it consumes the

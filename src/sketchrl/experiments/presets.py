@@ -18,6 +18,7 @@ from pathlib import Path
 
 from sketchrl.experiments.reference import PAPER_EPISODES
 from sketchrl.training import runs as run_files
+from sketchrl.training.config import SETTINGS_PRESETS
 
 #: files of a run folder worth keeping in the repository
 SUMMARY_FILES = (run_files.CONFIG, run_files.METRICS, run_files.EVAL)
@@ -25,7 +26,8 @@ SUMMARY_FILES = (run_files.CONFIG, run_files.METRICS, run_files.EVAL)
 
 @dataclass(frozen=True)
 class Preset:
-    """One of the paper's runs: everything else is the trainer's defaults (the paper's settings)."""
+    """One of the paper's runs: everything else is ``--preset paper`` (the trainer's defaults with the
+    paper's synchronous, uncorrected update), unless the overrides name another settings preset."""
 
     name: str
     world: str
@@ -38,6 +40,8 @@ class Preset:
         """``sketchrl train`` arguments for this preset (run folder ``out_root/name``)."""
         args = ["train", "--world", self.world, "--agent", self.agent, "--seed", str(seed),
                 "--episodes", str(episodes)]
+        if "preset" not in self.overrides:
+            args += ["--preset", "paper"]
         for key, value in self.overrides.items():
             args += ["--" + key.replace("_", "-"), value]
         return [*args, "--out", str(Path(out_root) / self.name)]
@@ -77,9 +81,12 @@ DEVIATIONS: Mapping[str, Preset] = {
 }
 
 #: the modular agent under ``--preset robust`` (training.config.SETTINGS_PRESETS; docs/robust.md):
-#: the paper's settings plus an advance rule with patience and a restart when the first round collapses
+#: the paper's settings plus an advance rule with patience and a restart when the first round collapses,
+#: with the paper's update (as its runs in benchmarks/paper_runs were made)
 ROBUST: Mapping[str, Preset] = {
-    f"{world}-modular-robust": Preset(f"{world}-modular-robust", world, "modular", {"preset": "robust"},
+    f"{world}-modular-robust": Preset(f"{world}-modular-robust", world, "modular",
+                                      {"preset": "robust", **{k: str(v).lower() for k, v in
+                                                              SETTINGS_PRESETS["paper"].items()}},
                                       f"{fig}, preset robust")
     for world, fig in (("craft", "Figure 4a"), ("maze", "Figure 4b"))
 }

@@ -15,7 +15,7 @@ copy). A batch holds every transition of the episodes that *completed* during
 the call (at least ``min_transitions`` of them); episodes still running carry
 over to the next call.
 
-The policy forward + draw (``forward``): ``exact`` (default) and ``fused`` use
+The policy forward + draw (``forward``): ``fused`` (default) and ``exact`` use
 the agent's ``sampler_forward`` when it has one (numba kernels over the
 learner's weights, :mod:`sketchrl.agents.sampler_forward`; ``exact`` draws the
 same actions as the torch path bit for bit, ``fused`` is one kernel and agrees
@@ -124,7 +124,7 @@ class LockstepSampler:
     """
 
     def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float,
-                 min_transitions: int, sparse: bool = True, forward: str = "exact"):
+                 min_transitions: int, sparse: bool = True, forward: str = "fused"):
         if forward not in SAMPLER_FORWARDS:
             raise ValueError(f"sampler forward must be one of {', '.join(SAMPLER_FORWARDS)}, got {forward!r}")
         self.forward = forward

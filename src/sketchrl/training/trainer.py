@@ -22,7 +22,8 @@ initial weights from the stream ``(seed, 2, restart)``, a fresh optimiser and a
 fresh curriculum; the episodes already spent stay counted, the round's metrics
 row says ``"restart": n``, and the checkpoint keeps the count (docs/robust.md).
 
-``--overlap`` (off by default: the paper's synchronous update) samples batch
+``--overlap`` (default: on where ``--off-policy-correction`` resolves to
+truncated-is, :meth:`TrainConfig.resolve`; false: the paper's synchronous update) samples batch
 i+1 in a second thread while the learner computes the gradient of batch i;
 the learner waits for that sample before its optimiser step, so the sampler
 reads fixed weights: batch i+1 comes from the weights *before* update i (one

@@ -58,7 +58,7 @@ PROGRESS_MODES = ("auto", "bar", "lines", "off")
 #: would (synchronous, uncorrected, bit for bit the earlier defaults); ``robust`` adds a patience cap with a
 #: floor to the curriculum's advance rule, restarts a run whose first round collapses and flattens
 #: the task weights (floor 0.25) (docs/robust.md has the evidence behind each value); ``fast`` names
-#: the fused kernels (the defaults' too; docs/experiments.md, "Faster runs").
+#: the fused kernels (the defaults' too; docs/experiments.md, "Faster runs, and the defaults").
 SETTINGS_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"sampler_forward": "exact", "learner": "torch", "overlap": False, "off_policy_correction": "none"},
     "robust": {"advance_patience": 15, "advance_floor": 0.6, "restart_below": 2e-3, "max_restarts": 3,

@@ -99,3 +99,29 @@ def test_table1_gives_the_robust_preset_its_own_modular_row(tmp_path):
     assert row.startswith("| Modular, preset robust | 0.900 (1 seed) | 0.89 | 0.600 (1 seed) | 0.77 | – |")
     assert "| Modular | 0.800 (1 seed) |" in text  # the paper-settings row keeps only the paper run
     assert "preset robust" not in tables.table1(load_runs([paper]))  # no robust runs: no row
+
+
+def test_table1_gives_the_corrected_defaults_their_own_row_and_paper_or_fast_presets_stay_paper(tmp_path):
+    from sketchrl.training.config import SETTINGS_PRESETS
+    corrected = {"sampler_forward": "fused", "learner": "fused", "overlap": True,
+                 "off_policy_correction": "truncated-is"}
+    paper = write_run(tmp_path, "mod", "craft", "modular", {"make plank": 0.8})
+    as_preset = write_run(tmp_path, "mod-preset", "craft", "modular", {"make plank": 0.6}, seed=1,
+                          preset="paper", **SETTINGS_PRESETS["paper"])
+    fast = write_run(tmp_path, "mod-fast", "craft", "modular", {"make plank": 0.7}, seed=2, preset="fast",
+                     sampler_forward="fused", learner="fused")
+    new = write_run(tmp_path, "mod-new", "craft", "modular", {"make plank": 0.95}, **corrected)
+    new_fast = write_run(tmp_path, "mod-new-fast", "craft", "modular", {"make plank": 0.85}, seed=1,
+                         preset="fast", **corrected)
+    held = write_run(tmp_path, "new-held", "craft", "modular", TASKS, hold_out=["make bed", "make axe"],
+                     **corrected)
+    (held / "zeroshot.json").write_text(json.dumps({"tasks": {}, "mean_reward": 0.8, "hold_out": ["make bed"]}))
+    runs = load_runs([paper, as_preset, fast, new, new_fast, held])
+    # the paper preset and the speed-only fast preset are the paper's settings
+    assert [tables.settings_label(r) for r in runs[:3]] == ["Modular, paper"] * 3
+    assert tables.settings_label(runs[3]) == "Modular, overlap=True off_policy_correction=truncated-is"
+    text = tables.table1(runs)
+    assert "| Modular | 0.700 (3 seeds) |" in text
+    row = next(line for line in text.splitlines() if "defaults (corrected update)" in line)
+    assert row.startswith("| Modular, defaults (corrected update) | 0.900 (2 seeds) | 0.89 | 0.800 (1 seed) | 0.77 |")
+    assert "corrected" not in tables.table1(load_runs([paper]))  # no such runs: no row

@@ -301,7 +301,7 @@ def _mean(values: Sequence[float]) -> float | None:
 
 
 def _deviates_exactly_by(run: Run, settings: Mapping[str, str]) -> bool:
-    """True if the run's settings differ from the defaults by exactly ``settings`` (and ``--hold-out``)."""
+    """True if the run's settings differ from the paper's by exactly ``settings`` (and ``--hold-out``)."""
     dev = {k: v for k, v in run.deviations().items() if k != "hold_out"}
     return set(dev) == set(settings) and all(str(dev[k]) == settings[k] for k in settings)
 
@@ -363,6 +363,18 @@ def _table1_cells(full_runs: Sequence[Run], held: Sequence[Run]) -> dict[str, tu
 
 #: settings presets of the modular agent that get their own Table 1 row (beside the paper's settings)
 TABLE1_PRESET_ROWS = ("robust",)
+#: the modular agent's runs under the trainer's defaults (the corrected, overlapped update; --hold-out aside)
+#: get a row of their own: label -> the settings they deviate from the paper's by
+TABLE1_SETTINGS_ROWS: Mapping[str, Mapping[str, str]] = {
+    "defaults (corrected update)": {"overlap": "True", "off_policy_correction": "truncated-is"},
+}
+
+
+def table1_settings_runs(runs: Sequence[Run], settings: Mapping[str, str]) -> tuple[list[Run], list[Run]]:
+    """``(multitask runs, held-out runs)`` of the craft modular agent deviating from the paper's settings by
+    exactly ``settings`` (and ``--hold-out``)."""
+    mine = [r for r in runs if r.world == "craft" and r.agent == "modular" and _deviates_exactly_by(r, settings)]
+    return [r for r in mine if not r.config.get("hold_out")], [r for r in mine if r.config.get("hold_out")]
 
 
 def table1_preset_runs(runs: Sequence[Run], preset: str) -> tuple[list[Run], list[Run]]:
@@ -388,6 +400,11 @@ def table1(runs: Sequence[Run]) -> str:
         preset_cells = _table1_cells(*table1_preset_runs(runs, preset))
         if any(n for _, n in preset_cells.values()):
             rows.append(_table1_row(f"{reference.label('modular')}, preset {preset}", preset_cells,
+                                    reference.TABLE1["modular"]))
+    for label, settings in TABLE1_SETTINGS_ROWS.items():
+        settings_cells = _table1_cells(*table1_settings_runs(runs, settings))
+        if any(n for _, n in settings_cells.values()):
+            rows.append(_table1_row(f"{reference.label('modular')}, {label}", settings_cells,
                                     reference.TABLE1["modular"]))
     return _markdown(header, rows)
 

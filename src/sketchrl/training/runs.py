@@ -684,9 +684,14 @@ class Run:
         return None if value is None else int(value)
 
     def deviations(self) -> dict[str, Any]:
-        """Settings that differ from the paper's (the trainer's defaults), run-naming keys aside."""
-        return {k: v for k, v in self.config.items()
-                if k in DEFAULTS and k not in NEUTRAL_KEYS and v != DEFAULTS[k]}
+        """Settings that differ from the paper's (:data:`DEFAULTS`), run-naming and speed keys aside; a
+        preset is one only if it sets something else (``paper``, ``fast``: not a deviation)."""
+        dev = {k: v for k, v in self.config.items()
+               if k in DEFAULTS and k not in NEUTRAL_KEYS and v != DEFAULTS[k]}
+        own = SETTINGS_PRESETS.get(str(dev.get("preset")), {})
+        if "preset" in dev and all(k in NEUTRAL_KEYS or DEFAULTS.get(k) == v for k, v in own.items()):
+            del dev["preset"]
+        return dev
 
     @property
     def variant(self) -> str:

@@ -192,7 +192,9 @@ def build_report(runs: Sequence[Run], out: Path) -> Report:
                "`sketchrl adapt` (`RUN/adapt`). Ours is the mean over runs (seeds); the paper's is one run "
                "(docs/paper.md section 8). A baseline's row takes its runs as the authors ran it where "
                "there are any; option-critic's paper setting is the weighting curriculum; the \"preset "
-               "robust\" row is the modular agent under `--preset robust`, beside the paper's numbers.",
+               "robust\" row is the modular agent under `--preset robust` with the paper's update, the "
+               "\"defaults (corrected update)\" row under the trainer's defaults (overlapped, truncated-IS "
+               "corrected; docs/experiments.md), beside the paper's numbers.",
                width=100), "",
                tables.table1(runs), ""]
 

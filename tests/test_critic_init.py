@@ -22,7 +22,7 @@ from sketchrl.env import make_sketch_env
 from sketchrl.training import runs
 from sketchrl.training.trainer import Trainer
 from test_ac_gradient import autograd, craft_batch
-from test_sampler_forward import assert_resume_equals_uninterrupted, toy  # noqa: F401  (toy: the corridor fixture)
+from test_sampler_forward import assert_deterministic_and_resumable, toy  # noqa: F401  (toy: the corridor fixture)
 from training_toy import stable
 
 
@@ -103,14 +103,7 @@ def test_refusals_name_the_setting(toy):  # noqa: F811
 
 
 def test_runs_with_the_authors_critic_are_deterministic_and_resume_exactly(toy, tmp_path):  # noqa: F811
-    kw = dict(agent="joint", critic_init="unit-scaling")
-    full = Trainer(toy(**kw), tmp_path / "full")
-    full.train()
-    rows = runs.read_metrics(tmp_path / "full")
-    again = Trainer(toy(**kw), tmp_path / "again")
-    again.train()
-    assert stable(runs.read_metrics(tmp_path / "again")) == stable(rows)
-    assert_resume_equals_uninterrupted(toy(**kw), tmp_path / "part", full, rows)
+    _, rows = assert_deterministic_and_resumable(toy(agent="joint", critic_init="unit-scaling"), tmp_path)
     zeros = Trainer(toy(agent="joint"), tmp_path / "zeros")
     zeros.train()
     assert stable(runs.read_metrics(tmp_path / "zeros")) != stable(rows)  # the option changes the run

@@ -19,7 +19,7 @@ from sketchrl.training.learner import actor_critic_losses
 from sketchrl.training.sampler import LockstepSampler
 from sketchrl.training.trainer import Trainer
 from test_ac_gradient import craft_batch
-from test_sampler_forward import assert_resume_equals_uninterrupted, toy  # noqa: F401  (toy: the corridor fixture)
+from test_sampler_forward import assert_deterministic_and_resumable, toy  # noqa: F401  (toy: the corridor fixture)
 from training_toy import stable
 
 COEFS = dict(entropy_coef=0.05, critic_coef=0.7, moves=False)
@@ -111,13 +111,7 @@ def test_without_the_option_the_sampler_records_nothing():
 def test_corrected_runs_are_deterministic_resume_exactly_and_differ_from_uncorrected(toy, tmp_path, learner,  # noqa: F811
                                                                                    overlap):
     kw = dict(learner=learner, overlap=overlap, lr=0.01, rmsprop_initial=0.0, off_policy_correction="truncated-is")
-    full = Trainer(toy(**kw), tmp_path / "full")
-    full.train()
-    rows = runs.read_metrics(tmp_path / "full")
-    again = Trainer(toy(**kw), tmp_path / "again")
-    again.train()
-    assert stable(runs.read_metrics(tmp_path / "again")) == stable(rows)
-    assert_resume_equals_uninterrupted(toy(**kw), tmp_path / "part", full, rows)
+    _, rows = assert_deterministic_and_resumable(toy(**kw), tmp_path)
     plain = Trainer(toy(**{**kw, "off_policy_correction": "none"}), tmp_path / "plain")
     plain.train()
     # carried-over episodes (and --overlap) sample from older weights: some weights are < 1

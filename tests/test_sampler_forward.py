@@ -137,6 +137,19 @@ def assert_resume_equals_uninterrupted(config, run_dir, full, rows) -> None:
         assert torch.equal(p, q)
 
 
+def assert_deterministic_and_resumable(config, tmp_path):
+    """Train ``config`` twice (the same rows) and once with a stop and ``resume`` (the same rows and
+    weights); returns the full run's trainer and its metrics rows."""
+    full = Trainer(config, tmp_path / "full")
+    full.train()
+    rows = runs.read_metrics(tmp_path / "full")
+    again = Trainer(config, tmp_path / "again")
+    again.train()
+    assert stable(runs.read_metrics(tmp_path / "again")) == stable(rows)
+    assert_resume_equals_uninterrupted(config, tmp_path / "part", full, rows)
+    return full, rows
+
+
 def test_overlap_is_deterministic_one_update_stale_and_resumes_exactly(toy, tmp_path):
     # large steps from the start, so one update's staleness changes the draws
     kw = dict(sampler_forward="fused", overlap=True, lr=0.01, rmsprop_initial=0.0)

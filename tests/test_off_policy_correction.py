@@ -86,8 +86,7 @@ def test_the_sampler_records_the_probability_the_sampling_policy_gave_each_actio
         gen = torch.Generator().manual_seed(1)
         for q in agent.parameters():
             q.add_(torch.randn(q.shape, generator=gen) * 0.3)  # a peaked policy: probabilities far from uniform
-    sampler = LockstepSampler(env, torch.Generator().manual_seed(2), 0.9, 200, forward=forward)
-    sampler.record_behaviour = True
+    sampler = LockstepSampler(env, torch.Generator().manual_seed(2), 0.9, 200, forward=forward, record_behaviour=True)
     sampler.restart(seed=0)
     batch = sampler.sample(agent, 200)
     assert batch.behaviour_prob is not None and batch.behaviour_prob.shape == batch.action.shape

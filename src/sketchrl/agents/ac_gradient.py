@@ -65,18 +65,6 @@ def _dot(x, w, r):
     return ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))
 
 
-@nb.njit(cache=True, inline="always")
-def _log_sum_exp(z, width):
-    """``log sum_j<width exp(z[j])``, shifted by the maximum."""
-    top = z[0]
-    for j in range(1, width):
-        top = max(top, z[j])
-    total = 0.0
-    for j in range(width):
-        total += np.exp(z[j] - top)
-    return np.log(total) + top
-
-
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _ac_kernel(indices, values, counts, critic_counts, symbol, task, action, returns, mask,
                w1, b1, w2t, b2, cw, cb, feature_size, critic_size, per_task, linear, moves,

@@ -247,6 +247,7 @@ class SamplerForward:
         if rows != self._rows:
             self._buffers(rows, p.hidden, p.w2.shape[1], p.num_actions)
         w1, b1, b2 = _np(p.w1), _np(p.b1), _np(p.b2)
+        chosen_out = _NO_CHOSEN if chosen is None else chosen
         if self.fused:  # (S, A, H): each symbol's second layer by action (a 24 KB copy per step)
             w2t = self._w2t
             np.copyto(w2t, _np(p.w2).reshape(p.hidden, -1, p.num_actions).transpose(1, 2, 0))
@@ -261,15 +262,13 @@ class SamplerForward:
             idx, val, cnt = obs.active_indices.numpy(), obs.active_values.numpy(), obs.active_counts.numpy()
             if self.fused:
                 fused_sparse(idx, val, cnt, key, self.feature_size, w1, b1, key, extra, extra_key, w2t, b2,
-                             symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32,
-                             _NO_CHOSEN if chosen is None else chosen)
+                             symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32, chosen_out)
                 return
             hidden_sparse(idx, val, cnt, key, self.feature_size, w1, b1, key, extra, extra_key, self._h.numpy())
             h = self._h
         elif self.fused:
             fused_dense(obs.features.numpy(), key, w1, b1, key, extra, extra_key, w2t, b2,
-                        symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32,
-                        _NO_CHOSEN if chosen is None else chosen)
+                        symbol if self.per_symbol else self._zero, u, out, _NO_ROWS_F32, chosen_out)
             return
         else:
             with torch.no_grad():

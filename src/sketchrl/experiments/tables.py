@@ -10,7 +10,7 @@ from pathlib import Path
 from sketchrl.experiments import reference
 from sketchrl.training import runs as run_files
 from sketchrl.training.config import SETTINGS_PRESETS
-from sketchrl.training.runs import DEFAULTS, NEUTRAL_KEYS, Run
+from sketchrl.training.runs import DEFAULTS, Run
 
 #: the adaptation folder inside a run (``sketchrl adapt``'s default ``--out``)
 ADAPT_DIR = "adapt"
@@ -249,8 +249,8 @@ def settings_label(run: Run, ignore: Sequence[str] = ()) -> str:
                 dev.pop(key, None)
             else:
                 dev[key] = held
-        if any(k not in NEUTRAL_KEYS and v != DEFAULTS.get(k) for k, v in own.items()):
-            parts.append(f"preset {name}")  # paper (the reference) and fast (speed only) join the paper group
+        # (Run.deviations drops the presets that set nothing but speed or the paper's values: paper, fast)
+        parts.append(f"preset {name}")
     parts += [f"{k}={v}" for k, v in dev.items()]
     return f"{reference.label(run.agent)}, {' '.join(parts) or 'paper'}"
 
@@ -332,9 +332,12 @@ def table1_runs(runs: Sequence[Run], agent: str) -> tuple[list[Run], list[Run], 
     authors = [r for r in mine if _authors_settings(r)]
     paper = [r for r in mine if _paper_settings(r)]
     chosen, settings = (authors, "authors'") if authors else (paper, "paper")
-    full = [r for r in chosen if not r.config.get("hold_out")]
-    held = [r for r in chosen if r.config.get("hold_out")]
-    return full, held, settings
+    return (*_split_held_out(chosen), settings)
+
+
+def _split_held_out(runs: Sequence[Run]) -> tuple[list[Run], list[Run]]:
+    """``(runs trained on every task, runs trained with --hold-out)``."""
+    return [r for r in runs if not r.config.get("hold_out")], [r for r in runs if r.config.get("hold_out")]
 
 
 def _cli_name(key: str) -> str:
@@ -373,15 +376,14 @@ TABLE1_SETTINGS_ROWS: Mapping[str, Mapping[str, str]] = {
 def table1_settings_runs(runs: Sequence[Run], settings: Mapping[str, str]) -> tuple[list[Run], list[Run]]:
     """``(multitask runs, held-out runs)`` of the craft modular agent deviating from the paper's settings by
     exactly ``settings`` (and ``--hold-out``)."""
-    mine = [r for r in runs if r.world == "craft" and r.agent == "modular" and _deviates_exactly_by(r, settings)]
-    return [r for r in mine if not r.config.get("hold_out")], [r for r in mine if r.config.get("hold_out")]
+    return _split_held_out([r for r in runs if r.world == "craft" and r.agent == "modular"
+                            and _deviates_exactly_by(r, settings)])
 
 
 def table1_preset_runs(runs: Sequence[Run], preset: str) -> tuple[list[Run], list[Run]]:
     """``(multitask runs, held-out runs)`` of the craft modular agent under ``--preset preset`` alone."""
-    mine = [r for r in runs if r.world == "craft" and r.agent == "modular"
-            and settings_label(r, ignore=("hold_out",)) == f"{reference.label('modular')}, preset {preset}"]
-    return [r for r in mine if not r.config.get("hold_out")], [r for r in mine if r.config.get("hold_out")]
+    return _split_held_out([r for r in runs if r.world == "craft" and r.agent == "modular"
+                            and settings_label(r, ignore=("hold_out",)) == f"{reference.label('modular')}, preset {preset}"])
 
 
 def table1(runs: Sequence[Run]) -> str:
@@ -396,16 +398,12 @@ def table1(runs: Sequence[Run]) -> str:
         settings = table1_runs(runs, _cli_name(agent))[2]
         rows.append(_table1_row(reference.label(agent) + (f", {settings} settings" if settings != "paper" else ""),
                                 cells[agent], paper))
-    for preset in TABLE1_PRESET_ROWS:
-        preset_cells = _table1_cells(*table1_preset_runs(runs, preset))
-        if any(n for _, n in preset_cells.values()):
-            rows.append(_table1_row(f"{reference.label('modular')}, preset {preset}", preset_cells,
-                                    reference.TABLE1["modular"]))
-    for label, settings in TABLE1_SETTINGS_ROWS.items():
-        settings_cells = _table1_cells(*table1_settings_runs(runs, settings))
-        if any(n for _, n in settings_cells.values()):
-            rows.append(_table1_row(f"{reference.label('modular')}, {label}", settings_cells,
-                                    reference.TABLE1["modular"]))
+    modular_rows = [(f"preset {preset}", table1_preset_runs(runs, preset)) for preset in TABLE1_PRESET_ROWS]
+    modular_rows += [(label, table1_settings_runs(runs, s)) for label, s in TABLE1_SETTINGS_ROWS.items()]
+    for label, (full, held) in modular_rows:
+        row_cells = _table1_cells(full, held)
+        if any(n for _, n in row_cells.values()):
+            rows.append(_table1_row(f"{reference.label('modular')}, {label}", row_cells, reference.TABLE1["modular"]))
     return _markdown(header, rows)
 
 

@@ -210,8 +210,7 @@ def options_adapt_config(config: TrainConfig, run_dir: Path | str, task_names: l
     """The adaptation settings of an authors'-variant option-critic run: every training task, no sketch,
     the run's budget, seed and threads; tasks weighted by reward unless ``--curriculum none``/``length``."""
     return AdaptConfig(source=str(run_dir), tasks=training_tasks(config, task_names), episodes=config.episodes,
-                       seed=config.seed,
-                       threads=config.threads, tensorboard=config.tensorboard,
+                       seed=config.seed, threads=config.threads, tensorboard=config.tensorboard,
                        progress=resolve_progress(config.progress) == "bar",
                        task_weighting=config.curriculum in ("weight", "length+weight"),
                        weight_floor=config.weight_floor).validate()

@@ -42,8 +42,8 @@ SAMPLERS = ("stream", "episodes")
 ADVANCE_WEIGHTS = ("keep", "uniform")
 #: the sampler's policy forward paths (:mod:`sketchrl.training.sampler`)
 SAMPLER_FORWARDS = ("exact", "fused", "torch")
-#: how the learner computes the ac rule's loss and gradients
-#: ``--learner`` values; auto = fused where the agent has the kernel (TrainConfig.resolve)
+#: how the learner computes the ac rule's loss and gradients; auto = fused where the agent has the
+#: kernel (TrainConfig.resolve)
 LEARNER_KERNELS = ("auto", "torch", "fused")
 #: ``--off-policy-correction``: none, or the actor term weighted by min(1, pi(a|s) / mu(a|s)) (mu: the
 #: sampling policy); auto = truncated-is where it applies (TrainConfig.resolve)

@@ -688,8 +688,9 @@ class Run:
         preset is one only if it sets something else (``paper``, ``fast``: not a deviation)."""
         dev = {k: v for k, v in self.config.items()
                if k in DEFAULTS and k not in NEUTRAL_KEYS and v != DEFAULTS[k]}
-        own = SETTINGS_PRESETS.get(str(dev.get("preset")), {})
-        if "preset" in dev and all(k in NEUTRAL_KEYS or DEFAULTS.get(k) == v for k, v in own.items()):
+        name = dev.get("preset")
+        if name is not None and all(k in NEUTRAL_KEYS or DEFAULTS.get(k) == v
+                                    for k, v in SETTINGS_PRESETS.get(str(name), {}).items()):
             del dev["preset"]
         return dev
 

@@ -8,7 +8,7 @@ draws the actions and converts them for the env.
 
 Per step the lockstep sampler does one observation write for all N copies, one
 agent forward, one draw and one env step; every buffer is allocated once.
-With ``record_behaviour`` set it also keeps the probability the sampling
+With ``record_behaviour`` it also keeps the probability the sampling
 policy gave each drawn action (``Batch.behaviour_prob``, for the learner's
 off-policy correction). Steps go into a ring buffer (slot = global step % capacity, column = env
 copy). A batch holds every transition of the episodes that *completed* during
@@ -124,7 +124,7 @@ class LockstepSampler:
     """
 
     def __init__(self, env: SketchVecEnv, generator: torch.Generator, gamma: float,
-                 min_transitions: int, sparse: bool = True, forward: str = "fused"):
+                 min_transitions: int, sparse: bool = True, forward: str = "fused", record_behaviour: bool = False):
         if forward not in SAMPLER_FORWARDS:
             raise ValueError(f"sampler forward must be one of {', '.join(SAMPLER_FORWARDS)}, got {forward!r}")
         self.forward = forward
@@ -153,9 +153,9 @@ class LockstepSampler:
         self._u_np = self._u.numpy().reshape(n)
         self._fast = None
         self._fast_agent: Agent | None = None
-        #: keep the sampling policy's probability of every drawn action (Batch.behaviour_prob)
-        self.record_behaviour = False
-        self.prob_buf: np.ndarray | None = None
+        #: the sampling policy's probability of every drawn action (Batch.behaviour_prob), if recorded
+        self.record_behaviour = bool(record_behaviour)
+        self.prob_buf = np.ones((cap, n), np.float32) if record_behaviour else None
 
     # --- control -----------------------------------------------------------
     def set_task_weights(self, tasks: list[str], weights: list[float]) -> None:
@@ -197,8 +197,7 @@ class LockstepSampler:
         params = agent.forward_policy(self.obs.view(slot))
         head.sample(params, self.generator, out=self._t_act[slot])
         if chosen is not None:
-            logp, _ = head.log_prob_entropy(params, self._t_act[slot])
-            chosen[:] = logp.exp().numpy()
+            chosen[:] = head.log_prob(params, self._t_act[slot]).exp().numpy()
         return head.env_action(self.act_buf[slot])
 
     def _act_stateful(self, agent: StatefulAgent, slot: int):
@@ -245,14 +244,9 @@ class LockstepSampler:
         stateful = self._stateful = agent if isinstance(agent, StatefulAgent) else None
         if stateful is not None:
             self._begin_stateful(stateful)
-        if self.record_behaviour:
-            if stateful is not None or not isinstance(agent.policy_output, CategoricalStop):
-                raise ValueError(f"the sampler records behaviour probabilities for discrete stateless agents; "
-                                 f"agent {agent.name!r} is not one (--off-policy-correction none)")
-            if self.prob_buf is None:
-                self.prob_buf = np.ones((self.cap, self.n), np.float32)
-        else:
-            self.prob_buf = None
+        if self.record_behaviour and (stateful is not None or not isinstance(agent.policy_output, CategoricalStop)):
+            raise ValueError(f"the sampler records behaviour probabilities for discrete stateless agents; "
+                             f"agent {agent.name!r} is not one (--off-policy-correction none)")
         self._fast_forward(agent)
         env, cap, clock = self.env, self.cap, time.perf_counter
         done_envs: list[np.ndarray] = []

@@ -105,10 +105,9 @@ def make_sampler(config: TrainConfig, env: SketchVecEnv, generator: torch.Genera
     if config.sampler == "episodes":
         from sketchrl.training.episode_sampler import EpisodeSampler
         return EpisodeSampler(env, generator, config.gamma, config.batch_transitions, sparse=sparse)
-    sampler = LockstepSampler(env, generator, config.gamma, config.batch_transitions, sparse=sparse,
-                              forward=config.sampler_forward)
-    sampler.record_behaviour = config.off_policy_correction != "none"
-    return sampler
+    return LockstepSampler(env, generator, config.gamma, config.batch_transitions, sparse=sparse,
+                           forward=config.sampler_forward,
+                           record_behaviour=config.off_policy_correction != "none")
 
 
 def world_action_kind(world: str) -> str:

@@ -1,6 +1,8 @@
 """Cliff runs side by side at equal env steps: training completion and reward, a table and a PNG.
 
     .venv/bin/python benchmarks/cliff_compare.py RUN [RUN ...] [--marks 0.25 0.5 1 2] [--window 0.2] [--png out.png]
+    .venv/bin/python benchmarks/cliff_compare.py RUN --by-length [--marks ...]
+
 
 For each mark (millions of env steps) and run: the mean over the rounds whose
 cumulative env steps fall in ``(mark - window, mark]`` of the share of training
@@ -8,7 +10,9 @@ episodes completed (goal reached at the final STOP) and of the mean episode
 reward, both averaged over the tasks the run trained on, and the training wall
 time at the mark. A window in env steps (not a count of rounds) keeps runs
 with different round sizes comparable. Runs that have not reached a mark leave
-the cell empty.
+the cell empty. ``--by-length`` splits each cell by the length of the tasks'
+sketches (one-, two-, three-segment paths), averaging over the tasks of that
+length drawn in each round: how a staged run's longer paths catch up.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from sketchrl.experiments.figures import Curve, Panel, plot_curves
+from sketchrl.spec import load_world_spec
 from sketchrl.training.runs import Run, load_run
 
 
@@ -35,6 +40,24 @@ def series(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
             np.array([float(r.get("wall_seconds") or np.nan) for r in rows]))
 
 
+def sketch_lengths(run: Run) -> dict[str, int]:
+    """Task name -> sketch length, from the run's world file (the packaged one when it names none)."""
+    spec = load_world_spec(run.config.get("world_file") or run.world, expected_name=run.world)
+    return {task.name: len(task) for task in spec.tasks}
+
+
+def completion_by_length(run: Run) -> dict[int, np.ndarray]:
+    """Per sketch length, per metrics row: the training completion averaged over that length's drawn tasks."""
+    lengths = sketch_lengths(run)
+    out = {n: [] for n in sorted(set(lengths.values()))}
+    for row in run.metrics:
+        table = row.get("task_completion") or {}
+        for n, values in out.items():
+            drawn = [v for t, v in table.items() if v is not None and lengths.get(t) == n]
+            values.append(float(np.mean(drawn)) if drawn else float("nan"))
+    return {n: np.array(v) for n, v in out.items()}
+
+
 def at_mark(steps: np.ndarray, values: np.ndarray, mark: float, window: float) -> float | None:
     inside = (steps > mark - window) & (steps <= mark)
     if steps.size == 0 or steps[-1] < mark or not inside.any():
@@ -48,8 +71,13 @@ def main() -> None:
     parser.add_argument("--marks", nargs="+", type=float, default=[0.25, 0.5, 0.75, 1.0, 1.5, 2.0])
     parser.add_argument("--window", type=float, default=0.2, help="millions of env steps averaged before each mark")
     parser.add_argument("--png", type=Path, default=None)
+    parser.add_argument("--by-length", action="store_true",
+                        help="one column per run and sketch length (the training completion of that length's tasks)")
     args = parser.parse_args()
     runs = [load_run(p) for p in args.runs]
+    if args.by_length:
+        print_by_length(runs, args)
+        return
     data = {run.name: series(run) for run in runs}
     print("| env steps (M) | " + " | ".join(run.name for run in runs) + " |")
     print("|---|" + "---|" * len(runs))
@@ -74,6 +102,23 @@ def main() -> None:
                   Panel([Curve(data[r.name][3] / 60, data[r.name][1], label=r.name) for r in runs],
                         xlabel="training wall time (minutes)", ylabel="training completion (drawn tasks)", ylim=(0, 1))]
         print("wrote", plot_curves(panels, args.png, size=(11, 4.2)))
+
+
+def print_by_length(runs: list[Run], args: argparse.Namespace) -> None:
+    columns = []
+    for run in runs:
+        steps = run.transitions()
+        for n, values in completion_by_length(run).items():
+            if np.isfinite(values).any():
+                columns.append((f"{run.name}, length {n}", steps, values))
+    print("| env steps (M) | " + " | ".join(name for name, _, _ in columns) + " |")
+    print("|---|" + "---|" * len(columns))
+    for mark in args.marks:
+        cells = [at_mark(steps, values, mark * 1e6, args.window * 1e6) for _, steps, values in columns]
+        print(f"| {mark:g} | " + " | ".join("" if c is None or np.isnan(c) else f"{c:.2f}" for c in cells) + " |")
+    print("\ncells: training completion over the drawn tasks of that sketch length, mean of the rounds in the window")
+    print("reproduce: .venv/bin/python benchmarks/cliff_compare.py " + " ".join(map(str, args.runs)) + " --by-length"
+          + " --marks " + " ".join(f"{m:g}" for m in args.marks) + f" --window {args.window:g}")
 
 
 if __name__ == "__main__":

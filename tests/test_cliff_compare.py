@@ -1,0 +1,43 @@
+"""benchmarks/cliff_compare.py: completion split by sketch length, known answers on a synthetic run."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sketchrl.training.runs import Run
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cliff_compare.py"
+
+
+def _module():
+    if not SCRIPT.exists():
+        pytest.skip("benchmarks/cliff_compare.py is not in this checkout")
+    spec = importlib.util.spec_from_file_location("cliff_compare", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(transitions: int, completion: dict) -> dict:
+    return {"round": 1, "episodes": 1, "transitions": transitions, "task_completion": completion}
+
+
+def test_completion_by_length_averages_the_drawn_tasks_of_each_length():
+    module = _module()
+    # path 0 and path 1 are one segment, path 4 and path 7 two, path 23 three (the packaged world file)
+    run = Run(Path("synthetic"), {"world": "cliff"}, [
+        _row(1000, {"path 0": 0.5, "path 1": 1.0, "path 4": 0.2, "path 7": None, "path 23": None}),
+        _row(2000, {"path 0": 0.7, "path 1": 0.9, "path 4": 0.1, "path 7": 0.3, "path 23": 0.05}),
+    ], None)
+    lengths = module.sketch_lengths(run)
+    assert (lengths["path 0"], lengths["path 4"], lengths["path 23"]) == (1, 2, 3)
+    by = module.completion_by_length(run)
+    np.testing.assert_allclose(by[1], [0.75, 0.8])
+    np.testing.assert_allclose(by[2], [0.2, 0.2])
+    assert np.isnan(by[3][0]) and by[3][1] == pytest.approx(0.05)
+    # the mark's window averages rows inside (mark - window, mark]
+    assert module.at_mark(run.transitions(), by[1], 2000, 1500) == pytest.approx(0.775)

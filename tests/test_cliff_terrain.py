@@ -154,3 +154,62 @@ def test_the_segment_set_describes_the_pointers_segment_as_the_end_of_the_path(t
     path.world.set_state(0, q)
     path.write_features(out)
     np.testing.assert_allclose(out[0, 28:30], [c, -s], atol=1e-5)  # the E segment (nearer), whatever the pointer
+
+
+# --- progress_cap = "segment": walking past a corner pays after the STOP that hands over ---------
+def capped_env(tmp_path, cap, tasks=("path 18",)):
+    text = world_entry("cliff").world_file_path().read_text() + ""
+    text = text.replace("[cliff]\n", f'[cliff]\nprogress_cap = "{cap}"\n', 1)
+    path = tmp_path / f"cliff_cap_{cap}.toml"
+    path.write_text(text)
+    return make_sketch_env("cliff", 1, tasks=list(tasks), world_file=str(path))
+
+
+def place(env, xy):
+    w = env.world
+    q = w.start_qpos.copy()
+    q[:2] = xy
+    q[2] = w.top + 0.55
+    w.set_state(0, q)
+
+
+def progress_of_a_still_step(env):
+    env.step({"control": np.zeros((1, 8)), "stop": np.zeros(1, np.int64)})
+    return env.world.reward_parts(0)["progress"]
+
+
+def test_the_segment_cap_pays_progress_past_the_corner_only_after_the_handover(tmp_path):
+    env = capped_env(tmp_path, "segment")  # N then E
+    env.reset(seed=2)
+    w = env.world
+    first, total = float(w.cum[0, 1]), float(w.cum[0, 2])
+    place(env, w.points[0, 1] + np.array([1.5, 0.0]))  # 1.5 m along the E segment, beyond the corner band
+    w.s[0] = first - 0.5  # the torso's arc length before the move: half a metre before the corner
+    assert progress_of_a_still_step(env) == pytest.approx(0.5, abs=1e-6)  # counted up to the N segment's end
+    assert w.s[0] == pytest.approx(first)
+    assert progress_of_a_still_step(env) == pytest.approx(0.0, abs=1e-9)  # and no further while N is active
+    env.pointer[0] = 1  # the N subpolicy STOPped: the E segment's progress is paid now
+    paid = progress_of_a_still_step(env)
+    assert 1.4 < paid < 1.6 and first + paid < total
+    uncapped = capped_env(tmp_path, "none")
+    uncapped.reset(seed=2)
+    place(uncapped, uncapped.world.points[0, 1] + np.array([1.5, 0.0]))
+    uncapped.world.s[0] = first - 0.5
+    assert progress_of_a_still_step(uncapped) == pytest.approx(0.5 + paid, abs=0.05)  # all of it at once
+
+
+def test_on_one_segment_paths_the_segment_cap_changes_nothing(tmp_path):
+    tasks = ("path 0", "path 1", "path 2", "path 3")
+    rewards = []
+    for cap in ("none", "segment"):
+        env = capped_env(tmp_path, cap, tasks)
+        env.reset(seed=5)
+        gen = np.random.default_rng(0)
+        rewards.append([env.step({"control": gen.uniform(-1, 1, (1, 8)), "stop": np.zeros(1, np.int64)}).reward.copy()
+                        for _ in range(20)])
+    np.testing.assert_array_equal(rewards[0], rewards[1])
+
+
+def test_a_bad_progress_cap_names_its_key(tmp_path):
+    with pytest.raises(WorldFileError, match="cliff.progress_cap"):
+        capped_env(tmp_path, "corner")

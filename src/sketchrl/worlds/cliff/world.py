@@ -151,6 +151,9 @@ STEPPERS = ("rollout", "mj_step")
 #: world frame measuring how far the path's surface reaches (28 + terrain_rays),
 #: which describe a corner and a goal alike (docs/cliff.md, "Features")
 FEATURE_SETS = ("path", "segment", "terrain")
+#: how far the progress part counts: ``none`` = the whole path; ``segment`` = up to the end of the sketch
+#: pointer's segment, so walking past a corner pays only after the STOP that hands over (docs/cliff.md)
+PROGRESS_CAPS = ("none", "segment")
 #: the state vector the world keeps per copy (time, qpos, qvel, act, mocap, plugin)
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -208,6 +211,12 @@ class CliffSettings:
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0):
             raise WorldFileError(path, "cliff.goal_max_speed", f"expected a number > 0, got {value!r}")
         self.goal_max_speed = float("inf") if value is None else float(value)
+        #: how far the progress part may count, one of :data:`PROGRESS_CAPS` (default ``none``: the whole
+        #: path); ``segment``: the arc length counts up to the end of the segment the sketch pointer is on
+        self.progress_cap = table.get("progress_cap", "none")
+        if self.progress_cap not in PROGRESS_CAPS:
+            raise WorldFileError(path, "cliff.progress_cap",
+                                 f"expected one of {', '.join(PROGRESS_CAPS)}, got {self.progress_cap!r}")
         #: which features the policies read, one of :data:`FEATURE_SETS` (default ``path``)
         self.features = table.get("features", "path")
         if self.features not in FEATURE_SETS:
@@ -423,11 +432,18 @@ class CliffWorld(World):
             self._step_rows(rows)
         cfg = self.settings
         cliff_path.step_rewards(acting, self.qpos, self.control, self.points, self.dirs, self.lengths,
-                                self.cum, self.nseg, self.s, self.top, cfg.fall_height,
+                                self.cum, self.nseg, self._progress_caps(), self.s, self.top, cfg.fall_height,
                                 self.progress_weight, self.control_weight, self.alive_weight,
                                 self.fall_penalty, self.parts, self._reward, self._terminated, self.blend,
                                 self.goal_step_reward, cfg.path_width / 2)
         return self._reward, self._terminated
+
+    def _progress_caps(self) -> np.ndarray:
+        """Per copy, the arc length (m) the progress part counts up to (``[cliff] progress_cap``)."""
+        if self.settings.progress_cap == "segment" and self._sketch_step is not None:
+            k = np.minimum(self._sketch_step, self.nseg - 1)
+            return self.cum[self._all_rows, k + 1]
+        return self.cum[self._all_rows, self.nseg]
 
     def _step_rows(self, rows: np.ndarray) -> None:
         """Advance copies ``rows`` by one env step (``frame_skip`` substeps) with ``self.control``."""

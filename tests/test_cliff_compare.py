@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bench_scripts import load_benchmark
 from sketchrl.training.runs import Run
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cliff_compare.py"
 
 
 def _module():
-    if not SCRIPT.exists():
-        pytest.skip("benchmarks/cliff_compare.py is not in this checkout")
-    spec = importlib.util.spec_from_file_location("cliff_compare", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("cliff_compare")
 
 
 def _row(transitions: int, completion: dict) -> dict:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
-import pytest
 
+from bench_scripts import load_benchmark
 from sketchrl.cli import main
 from sketchrl.env import make_sketch_env
 from sketchrl.worlds.craft.tables import MOVES
@@ -16,12 +15,7 @@ REFERENCE = Path(__file__).resolve().parents[1] / "benchmarks" / "reference_craf
 
 
 def _reference_module():
-    if not REFERENCE.exists():
-        pytest.skip("benchmarks/reference_craft.py is not in this checkout")
-    spec = importlib.util.spec_from_file_location("reference_craft", REFERENCE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("reference_craft")
 
 
 def test_bench_command_prints_rates_and_ratio(capsys, monkeypatch):

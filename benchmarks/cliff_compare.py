@@ -3,7 +3,6 @@
     .venv/bin/python benchmarks/cliff_compare.py RUN [RUN ...] [--marks 0.25 0.5 1 2] [--window 0.2] [--png out.png]
     .venv/bin/python benchmarks/cliff_compare.py RUN --by-length [--marks ...]
 
-
 For each mark (millions of env steps) and run: the mean over the rounds whose
 cumulative env steps fall in ``(mark - window, mark]`` of the share of training
 episodes completed (goal reached at the final STOP) and of the mean episode

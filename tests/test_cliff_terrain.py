@@ -158,7 +158,7 @@ def test_the_segment_set_describes_the_pointers_segment_as_the_end_of_the_path(t
 
 # --- progress_cap = "segment": walking past a corner pays after the STOP that hands over ---------
 def capped_env(tmp_path, cap, tasks=("path 18",)):
-    text = world_entry("cliff").world_file_path().read_text() + ""
+    text = world_entry("cliff").world_file_path().read_text()
     text = text.replace("[cliff]\n", f'[cliff]\nprogress_cap = "{cap}"\n', 1)
     path = tmp_path / f"cliff_cap_{cap}.toml"
     path.write_text(text)

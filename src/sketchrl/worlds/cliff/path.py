@@ -163,14 +163,16 @@ def _on_goal(qpos, i, points, nseg, half_width):
 
 
 @nb.njit(cache=True)
-def step_rewards(acting, qpos, control, points, dirs, lengths, cum, nseg, cap, s, top, fall_height,
+def step_rewards(acting, qpos, control, points, dirs, lengths, cum, nseg, steps, s, top, fall_height,
                  progress_weight, control_weight, alive_weight, fall_penalty,
                  parts, reward, terminated, blend, goal_step_reward, half_width):
     """Rewards after the physics step of the copies in ``acting``.
 
     ``parts[i]`` = (progress, control, alive, fall); ``s`` (continuous arc
-    lengths, :func:`_progress`, at most ``cap[i]``) is updated, so progress
-    beyond the cap is paid once the cap moves on. Copies not acting get zeros. The
+    lengths, :func:`_progress`) is updated. ``steps[i] >= 0`` (``[cliff] progress_cap =
+    "segment"``): ``s`` counts at most to the end of segment ``min(steps[i], n - 1)``, so
+    progress beyond it is paid once the pointer moves on; ``steps[i] < 0``: the whole
+    path. Copies not acting get zeros. The
     alive part is ``alive_weight`` while up, ``goal_step_reward`` instead while
     the torso is over the goal tile (the STOP trap, docs/cliff.md).
     """
@@ -181,7 +183,9 @@ def step_rewards(acting, qpos, control, points, dirs, lengths, cum, nseg, cap, s
             reward[i] = 0.0
             terminated[i] = False
             continue
-        s_new = min(_progress(qpos[i, 0], qpos[i, 1], points, dirs, cum, nseg[i], i, blend), cap[i])
+        s_new = _progress(qpos[i, 0], qpos[i, 1], points, dirs, cum, nseg[i], i, blend)
+        if steps[i] >= 0:
+            s_new = min(s_new, cum[i, min(steps[i], nseg[i] - 1) + 1])
         progress = progress_weight * (s_new - s[i])
         s[i] = s_new
         sq = 0.0

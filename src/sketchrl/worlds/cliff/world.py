@@ -372,7 +372,8 @@ class CliffWorld(World):
         self._terminated = np.zeros(n, bool)
         self._goal = np.zeros(n, bool)
         self._all_rows = np.arange(n)
-        #: the sketch layer's pointer (bind_sketch_step), read by the ``segment`` features; -1s: nearest segment
+        #: the sketch layer's pointer (bind_sketch_step), read by the ``segment`` features and
+        #: ``progress_cap = "segment"``; -1s (``_nearest``): the nearest segment, the whole path
         self._sketch_step: np.ndarray | None = None
         self._nearest = np.full(n, -1, np.int32)
         self._pool: ThreadPoolExecutor | None = None
@@ -431,19 +432,14 @@ class CliffWorld(World):
         if len(rows):
             self._step_rows(rows)
         cfg = self.settings
+        capped = cfg.progress_cap == "segment" and self._sketch_step is not None
         cliff_path.step_rewards(acting, self.qpos, self.control, self.points, self.dirs, self.lengths,
-                                self.cum, self.nseg, self._progress_caps(), self.s, self.top, cfg.fall_height,
+                                self.cum, self.nseg, self._sketch_step if capped else self._nearest,
+                                self.s, self.top, cfg.fall_height,
                                 self.progress_weight, self.control_weight, self.alive_weight,
                                 self.fall_penalty, self.parts, self._reward, self._terminated, self.blend,
                                 self.goal_step_reward, cfg.path_width / 2)
         return self._reward, self._terminated
-
-    def _progress_caps(self) -> np.ndarray:
-        """Per copy, the arc length (m) the progress part counts up to (``[cliff] progress_cap``)."""
-        if self.settings.progress_cap == "segment" and self._sketch_step is not None:
-            k = np.minimum(self._sketch_step, self.nseg - 1)
-            return self.cum[self._all_rows, k + 1]
-        return self.cum[self._all_rows, self.nseg]
 
     def _step_rows(self, rows: np.ndarray) -> None:
         """Advance copies ``rows`` by one env step (``frame_skip`` substeps) with ``self.control``."""

@@ -39,11 +39,14 @@ from sketchrl import rng
 
 @nb.njit(cache=True)
 def draw_episodes(mask, tasks, states, task_dirs, task_lengths, seg_min, seg_max, noise,
-                  points, dirs, lengths, cum, nseg, qpos_noise, qvel_noise):
+                  points, dirs, lengths, cum, nseg, qpos_noise, qvel_noise, start_speed=0.0):
     """Draw the paths and initial-state noise of the copies in ``mask``.
 
     Draw order per copy: the segment lengths, then the qpos noise
-    U(-noise, noise), then the qvel noise noise * N(0, 1).
+    U(-noise, noise), then the qvel noise noise * N(0, 1); with
+    ``start_speed > 0`` then a push added to the torso's horizontal velocity:
+    speed U(0, start_speed), heading the first segment's direction turned by
+    U(-90, 90) degrees (no draws when 0, so the default streams are unchanged).
     """
     for i in range(mask.shape[0]):
         if not mask[i]:
@@ -71,6 +74,12 @@ def draw_episodes(mask, tasks, states, task_dirs, task_lengths, seg_min, seg_max
             qpos_noise[i, j] = noise * (2.0 * rng.next_float(states, i) - 1.0)
         for j in range(qvel_noise.shape[1]):
             qvel_noise[i, j] = noise * rng.next_normal(states, i)
+        if start_speed > 0.0:
+            speed = start_speed * rng.next_float(states, i)
+            turn = (rng.next_float(states, i) - 0.5) * np.pi
+            cos_t, sin_t = np.cos(turn), np.sin(turn)
+            qvel_noise[i, 0] += speed * (cos_t * dirs[i, 0, 0] - sin_t * dirs[i, 0, 1])
+            qvel_noise[i, 1] += speed * (sin_t * dirs[i, 0, 0] + cos_t * dirs[i, 0, 1])
 
 
 @nb.njit(cache=True, inline="always")

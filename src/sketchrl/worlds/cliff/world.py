@@ -211,6 +211,12 @@ class CliffSettings:
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0):
             raise WorldFileError(path, "cliff.goal_max_speed", f"expected a number > 0, got {value!r}")
         self.goal_max_speed = float("inf") if value is None else float(value)
+        #: a push at reset (m/s; 0: none): the torso starts moving at U(0, start_speed) within 90 degrees
+        #: of the first segment's direction, as a skill inherits the ant at a corner (docs/cliff.md)
+        value = table.get("start_speed", 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            raise WorldFileError(path, "cliff.start_speed", f"expected a number >= 0, got {value!r}")
+        self.start_speed = float(value)
         #: how far the progress part may count, one of :data:`PROGRESS_CAPS` (default ``none``: the whole
         #: path); ``segment``: the arc length counts up to the end of the segment the sketch pointer is on
         self.progress_cap = table.get("progress_cap", "none")
@@ -388,7 +394,7 @@ class CliffWorld(World):
         cliff_path.draw_episodes(mask, tasks, states, self.task_dirs, self.task_lengths,
                                  cfg.segment_min, cfg.segment_max, cfg.reset_noise,
                                  self.points, self.dirs, self.lengths, self.cum, self.nseg,
-                                 self._qpos_noise, self._qvel_noise)
+                                 self._qpos_noise, self._qvel_noise, cfg.start_speed)
         half_w = cfg.path_width / 2
         half_h = self.top / 2
         hidden, goal_h = cfg.hidden_half_size, cfg.goal_half_thickness

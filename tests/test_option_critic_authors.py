@@ -72,6 +72,32 @@ def test_a_resumed_run_equals_the_uninterrupted_one(tmp_path):
         assert torch.equal(x, y)
 
 
+def test_the_controller_q_starts_at_zero_or_at_the_authors_unit_scaling_draw(tmp_path):
+    zero = ad.options_trainer(config(), tmp_path / "zeros")
+    assert not zero.q.weight.any() and not zero.q.bias.any()
+    drawn = ad.options_trainer(config(controller_init="unit-scaling"), tmp_path / "unit")
+    bound = 1.43 * (3.0 / drawn.feature_size) ** 0.5  # U(+-1.43 sqrt(3 / fan_in)), fan_in = the features
+    w = drawn.q.weight
+    assert w.abs().max() <= bound and w.abs().max() > 0.95 * bound
+    assert abs(float(w.detach().mean())) < 0.02 * bound and not drawn.q.bias.any()
+    assert torch.equal(drawn.target_q.weight, w)  # the target starts as a copy
+    assert json.loads((tmp_path / "unit" / ad.ADAPT_CONFIG).read_text())["controller"]["init"] == "unit-scaling"
+    again = ad.options_trainer(config(controller_init="unit-scaling"), tmp_path / "again")
+    assert torch.equal(again.q.weight, w)  # drawn from the run's seed
+    other = ad.options_trainer(config(controller_init="unit-scaling", seed=1), tmp_path / "seed1")
+    assert not torch.equal(other.q.weight, w)
+    # an untrained unit-scaling controller is greedy over a state-dependent Q, not uniform
+    q = drawn.q(torch.zeros(64, dtype=torch.int64), torch.rand(64, drawn.feature_size))
+    assert q.argmax(dim=1).unique().numel() > 1
+
+
+def test_the_controller_init_belongs_to_the_authors_option_critic():
+    with pytest.raises(ValueError, match="--controller-init"):
+        TrainConfig(world="craft", agent="modular", controller_init="unit-scaling").validate()
+    with pytest.raises(ValueError, match="--controller-init"):
+        config(controller_init="ones")
+
+
 def test_the_variant_belongs_to_option_critic():
     with pytest.raises(ValueError, match="--oc-variant"):
         TrainConfig(world="craft", agent="modular", oc_variant="authors").validate()

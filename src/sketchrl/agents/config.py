@@ -14,6 +14,8 @@ CRITIC_KINDS = ("state+task", "state", "task", "none", "mlp")
 #: initial weights of the linear critics (:class:`sketchrl.agents.critic.Critic`): zeros, or the authors'
 #: unit scaling over the critic's input
 CRITIC_INITS = ("zeros", "unit-scaling")
+#: the Q controller's initial weights: all zero, or the authors' unit-scaling draw (zero biases)
+Q_INITS = ("zeros", "unit-scaling")
 #: initial weights of the discrete MLPs (:func:`sketchrl.agents.modular.init_bounds`)
 INITS = ("torch", "unit-scaling")
 #: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over

@@ -16,9 +16,13 @@ authors ran it, the controller is
 * replaying the last 50k decisions plus the last 5k from successful episodes
   (:class:`DecisionReplay`).
 
-One deviation, documented: the Q starts at zero (the authors used their
-unit-scaling initialisation), and ties are broken at random, so an untrained
-controller chooses uniformly; Q stays exactly zero until a reward is seen.
+The Q starts at zero by default (``QSettings.init = "zeros"``), and ties are
+broken at random, so an untrained controller chooses uniformly and Q stays
+exactly zero until a reward is seen. ``init = "unit-scaling"`` draws the
+weights as the authors' code draws its linear layers (their unit-scaling
+initialisation, zero biases): a random linear Q whose greedy choices depend on
+the state from the first decision, and whose max keeps the targets off zero
+before any reward.
 
 The pieces are separate small functions so another Q-learner over options
 (option-critic) can share them. Nothing here imports :mod:`sketchrl.training`.
@@ -32,6 +36,9 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+
+from sketchrl.agents.config import Q_INITS
+from sketchrl.agents.critic import unit_scaling_bound
 
 #: the name of the controller's last choice
 TERMINATE = "terminate episode"
@@ -52,6 +59,8 @@ class QSettings:
     replay_good: int = 5_000
     #: decisions in the replay before the first Q step
     warmup: int = 2000
+    #: the Q's initial weights, one of :data:`Q_INITS`
+    init: str = "zeros"
 
     def validate(self) -> QSettings:
         for name in ("target_sync", "batch", "epsilon_horizon", "replay", "replay_good"):
@@ -63,6 +72,8 @@ class QSettings:
             raise ValueError(f"controller: lr must be > 0, got {self.lr!r}")
         if not 0 <= self.epsilon_start <= 1 or not 0 <= self.epsilon_floor <= 1:
             raise ValueError("controller: epsilon_start and epsilon_floor must be in [0, 1]")
+        if self.init not in Q_INITS:
+            raise ValueError(f"controller: init must be one of {', '.join(Q_INITS)}, got {self.init!r}")
         return self
 
 
@@ -78,10 +89,17 @@ class LinearQ(nn.Module):
     The last choice is :data:`TERMINATE`; the others are the skills.
     """
 
-    def __init__(self, num_tasks: int, feature_size: int, num_choices: int):
+    def __init__(self, num_tasks: int, feature_size: int, num_choices: int, init: str = "zeros", seed: int = 0):
         super().__init__()
         self.num_tasks, self.feature_size, self.num_choices = num_tasks, feature_size, num_choices
-        self.weight = nn.Parameter(torch.zeros(feature_size, num_tasks * num_choices))
+        weight = torch.zeros(feature_size, num_tasks * num_choices)
+        if init == "unit-scaling":
+            bound = unit_scaling_bound(feature_size)
+            generator = torch.Generator().manual_seed(int(seed))
+            weight = (torch.rand(weight.shape, generator=generator, dtype=torch.float64) * 2 - 1).float() * bound
+        elif init != "zeros":
+            raise ValueError(f"LinearQ: init must be one of {', '.join(Q_INITS)}, got {init!r}")
+        self.weight = nn.Parameter(weight)
         self.bias = nn.Parameter(torch.zeros(num_tasks * num_choices))
 
     def forward(self, task: torch.Tensor, features: torch.Tensor) -> torch.Tensor:

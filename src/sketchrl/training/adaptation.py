@@ -209,8 +209,10 @@ def fresh_options(config: TrainConfig, run_dir: Path | str) -> LoadedRun:
 def options_adapt_config(config: TrainConfig, run_dir: Path | str, task_names: list[str]) -> AdaptConfig:
     """The adaptation settings of an authors'-variant option-critic run: every training task, no sketch,
     the run's budget, seed and threads; tasks weighted by reward unless ``--curriculum none``/``length``."""
+    controller = {**dataclasses.asdict(QSettings()), "init": config.controller_init}
     return AdaptConfig(source=str(run_dir), tasks=training_tasks(config, task_names), episodes=config.episodes,
                        seed=config.seed, threads=config.threads, tensorboard=config.tensorboard,
+                       controller=controller,
                        progress=resolve_progress(config.progress) == "bar",
                        task_weighting=config.curriculum in ("weight", "length+weight"),
                        weight_floor=config.weight_floor).validate()
@@ -287,7 +289,8 @@ class AdaptationTrainer:
         self.learner.optimizer.load_state_dict(self.loaded.state["optimizer"])
         self.gamma = float(run_cfg.gamma)
         f = self.feature_size = int(self.world.feature_size)
-        self.q = LinearQ(env.num_tasks, f, self.num_choices)
+        self.q = LinearQ(env.num_tasks, f, self.num_choices, init=self.settings.init,
+                         seed=stream_seed(config.seed, 13))
         self.target_q = LinearQ(env.num_tasks, f, self.num_choices)
         sync_target(self.q, self.target_q)
         self.q_optimizer = torch.optim.RMSprop(self.q.parameters(), lr=self.settings.lr, alpha=0.9, eps=1e-5)

@@ -22,6 +22,7 @@ from sketchrl.agents.config import (
     CRITIC_KINDS,
     INITS,
     OC_BASELINES,
+    Q_INITS,
     AgentConfig,
     default_options,
 )
@@ -96,6 +97,7 @@ class TrainConfig:
     init: str = _f("unit-scaling", "initial weights of the discrete agents' MLPs: unit-scaling (the authors' TensorFlow uniform_unit_scaling, factor 1.43, zero biases) or torch (nn.Linear's)", choices=INITS)
     options: int | None = _f(None, "option-critic: number of options K (default: 8 on craft, 4 on maze and others, the paper's)")
     oc_variant: str = _f("bacon-precup", "option-critic: bacon-precup (Bacon & Precup's intra-option policy and termination gradients) or authors (as Andreas et al. ran it, the 'Opt-Crit' curve of their Figure 4: K actor-critic options that end themselves with a learned STOP, chosen per task by a linear Q over the features plus 'terminate', trained from scratch on all tasks; docs/baselines-options.md)", choices=OC_VARIANTS)
+    controller_init: str = _f("zeros", "option-critic --oc-variant authors: the controller Q's initial weights: zeros (ties broken at random: an untrained controller chooses uniformly) or unit-scaling (the authors' draw for their linear layers, zero biases; docs/baselines-options.md)", choices=Q_INITS)
     oc_xi: float = _f(0.01, "option-critic: margin xi of the termination gradient (Bacon & Precup's 0.01; favours longer options)")
     oc_random_terminate: bool = _f(True, "option-critic: may epsilon's random choice over options be \"terminate\" (the episode-ending STOP)? false: the random draw picks an option, terminate stays open to the greedy choice (docs/baselines-options.md)")
     oc_baseline: str = _f("max", "option-critic: V(s) in the termination advantage Q(s, w) - V(s) + xi: max (the max over choices, as Bacon & Precup's code) or epsilon (its expectation under the epsilon-greedy policy over options, the V_Omega of their termination gradient theorem)", choices=OC_BASELINES)
@@ -240,6 +242,9 @@ class TrainConfig:
                                                   and not isinstance(self.joint_sketch_slots, bool)
                                                   and self.joint_sketch_slots >= 1),
              "joint_sketch_slots", "must be an integer >= 1 (at least the world's symbols)")
+        need(self.controller_init in Q_INITS, "controller_init", f"must be one of {', '.join(Q_INITS)}")
+        need(self.controller_init == "zeros" or self.trains_options, "controller_init",
+             "is a setting of --agent option-critic --oc-variant authors (its Q controller)")
         need(self.oc_variant in OC_VARIANTS, "oc_variant", f"must be one of {', '.join(OC_VARIANTS)}")
         need(self.oc_variant == "bacon-precup" or self.agent == "option-critic", "oc_variant",
              "is an option-critic setting (--agent option-critic)")

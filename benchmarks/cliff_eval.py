@@ -1,6 +1,6 @@
 """Evaluate a cliff run's checkpoint: per task, the share of paths completed, falls and progress.
 
-    .venv/bin/python benchmarks/cliff_eval.py runs/<run> [--tasks "path 0" ...] [--episodes 50] [--greedy]
+    .venv/bin/python benchmarks/cliff_eval.py runs/<run> [--tasks "path 0" ...] [--episodes 50] [--greedy] [--world-file F]
     .venv/bin/python benchmarks/cliff_eval.py --random [--tasks ...]   # uniform random torques, no STOP
 
 A path is completed when the episode ends with the final STOP (chosen or
@@ -15,6 +15,7 @@ at the end of the episode / the path's length).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 
@@ -93,6 +94,8 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=25)
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--greedy", action="store_true", help="Gaussian means, STOP when p > 1/2")
+    parser.add_argument("--world-file", help="evaluate in this world file instead of the run's (same features and "
+                                             "tasks; e.g. the run's world without a training-only start push)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     if args.random:
@@ -103,6 +106,8 @@ def main() -> None:
         from sketchrl.training.evaluate import load_run
 
         loaded = load_run(args.run)
+        if args.world_file:
+            loaded = dataclasses.replace(loaded, config=dataclasses.replace(loaded.config, world_file=args.world_file))
 
         def make(task):
             return loaded.make_env(args.num_envs, [task])

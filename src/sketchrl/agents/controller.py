@@ -38,7 +38,7 @@ import torch
 from torch import nn
 
 from sketchrl.agents.config import Q_INITS
-from sketchrl.agents.critic import unit_scaling_bound
+from sketchrl.agents.critic import unit_scaling_uniform
 
 #: the name of the controller's last choice
 TERMINATE = "terminate episode"
@@ -92,14 +92,11 @@ class LinearQ(nn.Module):
     def __init__(self, num_tasks: int, feature_size: int, num_choices: int, init: str = "zeros", seed: int = 0):
         super().__init__()
         self.num_tasks, self.feature_size, self.num_choices = num_tasks, feature_size, num_choices
-        weight = torch.zeros(feature_size, num_tasks * num_choices)
-        if init == "unit-scaling":
-            bound = unit_scaling_bound(feature_size)
-            generator = torch.Generator().manual_seed(int(seed))
-            weight = (torch.rand(weight.shape, generator=generator, dtype=torch.float64) * 2 - 1).float() * bound
-        elif init != "zeros":
+        if init not in Q_INITS:
             raise ValueError(f"LinearQ: init must be one of {', '.join(Q_INITS)}, got {init!r}")
-        self.weight = nn.Parameter(weight)
+        shape = (feature_size, num_tasks * num_choices)
+        self.weight = nn.Parameter(torch.zeros(shape) if init == "zeros"
+                                   else unit_scaling_uniform(shape, feature_size, seed, dtype=torch.float64))
         self.bias = nn.Parameter(torch.zeros(num_tasks * num_choices))
 
     def forward(self, task: torch.Tensor, features: torch.Tensor) -> torch.Tensor:

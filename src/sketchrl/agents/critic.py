@@ -46,6 +46,14 @@ def unit_scaling_bound(fan_in: int) -> float:
     return UNIT_SCALING_FACTOR * math.sqrt(3.0 / fan_in)
 
 
+def unit_scaling_uniform(shape: tuple[int, ...], fan_in: int, seed: int,
+                         dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """A float32 tensor drawn U(+-:func:`unit_scaling_bound`) from its own generator seeded by ``seed``
+    (``dtype``: the precision of the uniform draw, before the cast)."""
+    gen = torch.Generator().manual_seed(int(seed))
+    return (torch.rand(shape, generator=gen, dtype=dtype) * 2 - 1).float() * unit_scaling_bound(fan_in)
+
+
 def critic_seed(seed: int) -> int:
     """The seed of a critic's initial weights, drawn from the run's seed on its own stream."""
     return int(np.random.SeedSequence([int(seed), CRITIC_STREAM]).generate_state(1)[0])
@@ -86,10 +94,8 @@ class Critic(nn.Module):
         elif kind in LINEAR_KINDS:
             self.weight = nn.Parameter(torch.zeros(heads * feature_size, 1))
             if init == "unit-scaling":
-                gen = torch.Generator().manual_seed(int(seed))
                 with torch.no_grad():
-                    self.weight.copy_((torch.rand(self.weight.shape, generator=gen) * 2 - 1)
-                                      * unit_scaling_bound(feature_size))
+                    self.weight.copy_(unit_scaling_uniform(tuple(self.weight.shape), feature_size, seed))
         else:
             self.register_parameter("weight", None)
 

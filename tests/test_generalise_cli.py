@@ -64,8 +64,10 @@ def test_adapt_modular_writes_its_folder_and_resumes(held_out_runs, capsys):
     assert main(["adapt", str(run), "--resume", "--episodes", str(rows[-1]["episodes"] + 30),
                  "--progress", "false"]) == 0
     assert len(runs.read_metrics(folder)) > len(rows)
+    assert [s["episodes"] for s in runs.read_machine(folder)] == [0, rows[-1]["episodes"]]  # start, resume
     assert main(["adapt", str(run), "--evaluate", "5"]) == 0
     assert set(json.loads((folder / runs.EVAL).read_text())["tasks"]) == {"make bed", "make axe"}
+    assert len(runs.read_machine(folder)) == 2  # evaluating is no start
     assert main(["adapt", str(run), *ADAPT_SMALL]) == 2  # the folder exists
     assert "--resume" in capsys.readouterr().err
 

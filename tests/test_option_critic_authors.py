@@ -65,7 +65,11 @@ def test_a_resumed_run_equals_the_uninterrupted_one(tmp_path):
     part = small(ad.options_trainer(config(episodes=rows[0]["episodes"]), tmp_path / "part"))
     part.train()
     resumed = small(ad.options_trainer(config(episodes=900), tmp_path / "part", resume=True))
+    assert resumed.machine_note is None
     resumed.train()
+    assert [s["episodes"] for s in runs.read_machine(tmp_path / "part")] == [0, rows[0]["episodes"]]
+    ad.options_trainer(config(episodes=900), tmp_path / "part", resume=True, save=False)  # as sketchrl eval opens it
+    assert len(runs.read_machine(tmp_path / "part")) == 2
     assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "part"))
     assert torch.equal(whole.q.weight, resumed.q.weight)
     for x, y in zip(whole.agent.state_dict().values(), resumed.agent.state_dict().values(), strict=True):

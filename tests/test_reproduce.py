@@ -58,7 +58,8 @@ def test_a_folder_that_died_in_its_first_round_starts_over(tmp_path: Path) -> No
     job = _job()
     run_dir = job.run_dir(tmp_path)
     run_dir.mkdir(parents=True)
-    (run_dir / runs.CONFIG).write_text("{}")
+    for name in (runs.CONFIG, runs.WORLD, runs.MACHINE, runs.LOG):  # what a start writes before round 1 ends
+        (run_dir / name).write_text("{}")
     state, steps = rp.job_steps(job, tmp_path)
     assert state == "new" and not run_dir.exists() and steps[0][0] == "train"
     run_dir.mkdir()

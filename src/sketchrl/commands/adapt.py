@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
                 t = tr.Trainer(config, out, resume=True)
                 if "episodes" in overrides:
                     tr.save_config(config, out)
+                if t.machine_note:
+                    print(t.machine_note, flush=True)
             else:
                 config = ad.retrain_config(source, args.run, list(tasks), args.episodes or ad.AdaptConfig.episodes,
                                            args.seed)
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         if args.evaluate is not None:
             config = ad.AdaptConfig.load(out / ad.ADAPT_CONFIG)
             config.threads, config.progress, config.tensorboard = args.threads, False, False
-            trainer = ad.AdaptationTrainer(config, out, resume=True)
+            trainer = ad.AdaptationTrainer(config, out, resume=True, record_machine=False)
             trainer.logger.close()
             result = trainer.evaluate(args.evaluate)
             from sketchrl.training.evaluate import format_table
@@ -117,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
                 config.episodes = args.episodes
             trainer = ad.AdaptationTrainer(config, out, resume=True)
             runs.write_json_file(out / ad.ADAPT_CONFIG, dataclasses.asdict(config))
+            if trainer.machine_note:
+                print(trainer.machine_note, flush=True)
         else:
             config = ad.AdaptConfig(source=str(args.run), tasks=list(tasks), seed=args.seed, num_envs=args.num_envs,
                                     batch_transitions=args.batch_transitions,

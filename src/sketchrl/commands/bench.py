@@ -16,7 +16,6 @@ import argparse
 import datetime as dt
 import importlib.util
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -112,7 +111,9 @@ def measure_reference(num_envs: int, seconds: float = 3.0, seed: int = 0,
 
 
 def machine() -> str:
-    return f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), Python {platform.python_version()}"
+    from sketchrl.training.machine import describe
+
+    return describe()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -69,8 +69,9 @@ def run(args: argparse.Namespace) -> int:
                 return 0
             if "episodes" in overrides:
                 tr.save_config(config, Path(args.resume))
-            if t.resume_note:
-                print(t.resume_note, flush=True)
+            for note in (t.resume_note, t.machine_note):
+                if note:
+                    print(note, flush=True)
         else:
             t = tr.Trainer(config, out)
         print(f"run folder: {t.run_dir}", flush=True)
@@ -89,6 +90,8 @@ def _train_options(config, run_dir: Path, resume: bool) -> int:
     if t.finished:
         print(f"{run_dir}: already trained {t.episodes} episodes (budget {config.episodes}); raise --episodes to continue")
         return 0
+    if t.machine_note:
+        print(t.machine_note, flush=True)
     print(f"run folder: {run_dir}", flush=True)
     t.train()
     print(adaptation.adaptation_summary(run_dir))

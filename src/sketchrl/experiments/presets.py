@@ -20,9 +20,6 @@ from sketchrl.experiments.reference import PAPER_EPISODES
 from sketchrl.training import runs as run_files
 from sketchrl.training.config import SETTINGS_PRESETS
 
-#: files of a run folder worth keeping in the repository
-SUMMARY_FILES = (run_files.CONFIG, run_files.METRICS, run_files.EVAL)
-
 
 @dataclass(frozen=True)
 class Preset:
@@ -140,7 +137,7 @@ def copy_summary(run_dir: Path, dest: Path) -> list[Path]:
         return []
     dest.mkdir(parents=True, exist_ok=True)
     copied = []
-    for name in SUMMARY_FILES:
+    for name in run_files.SUMMARY_FILES:
         src = run_dir / name
         if src.is_file():
             tmp = dest / (name + ".tmp")

@@ -173,7 +173,7 @@ def job_steps(job: Job, out: Path) -> tuple[str, list[list[str]]]:
     steps: list[list[str]] = []
     if state == "new":
         if run_dir.exists():
-            if any(p.name not in (runs.CONFIG, runs.METRICS, runs.TENSORBOARD) for p in run_dir.iterdir()):
+            if any(p.name not in runs.STARTED_FILES for p in run_dir.iterdir()):
                 raise RuntimeError(f"{run_dir}: has no checkpoint but holds other files; move it away")
             shutil.rmtree(run_dir)
         steps.append(job.train_argv(out))
@@ -185,9 +185,8 @@ def job_steps(job: Job, out: Path) -> tuple[str, list[list[str]]]:
 
 
 def summary_files(run_dir: Path) -> dict[str, str]:
-    """The run's summary files (config, metrics, eval) that exist, name -> text."""
-    return {name: (run_dir / name).read_text() for name in (runs.CONFIG, runs.METRICS, runs.EVAL)
-            if (run_dir / name).is_file()}
+    """The run's summary files (config, metrics, eval, machine) that exist, name -> text."""
+    return {name: (run_dir / name).read_text() for name in runs.SUMMARY_FILES if (run_dir / name).is_file()}
 
 
 def store_summary(run_dir: Path, files: Mapping[str, str]) -> None:

@@ -72,6 +72,7 @@ from sketchrl.training.config import TrainConfig
 from sketchrl.training.curriculum import Curriculum
 from sketchrl.training.evaluate import LoadedRun, load_run
 from sketchrl.training.learner import LOSS_KEYS, Learner
+from sketchrl.training.machine import record_start
 from sketchrl.training.metrics import MetricsLogger
 from sketchrl.training.observations import ObsBuffer
 from sketchrl.training.returns import gather_episodes
@@ -240,14 +241,15 @@ def retrains(source: TrainConfig) -> bool:
 def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = False,
                     save: bool = True) -> AdaptationTrainer:
     """The trainer of an authors'-variant option-critic run in ``run_dir`` (config.json beside adapt.json;
-    ``save``: write config.json, as a new or resumed run does)."""
+    ``save``: write config.json and the machine.json entry, as a new or resumed run does; not when the
+    folder is opened only to evaluate it)."""
     run_dir = Path(run_dir)
     fresh = fresh_options(config, run_dir)
     if resume:
         adapt = AdaptConfig.load(run_dir / ADAPT_CONFIG)
         adapt = dataclasses.replace(adapt, episodes=config.episodes, threads=config.threads,
                                     progress=resolve_progress(config.progress) == "bar").validate()
-        trainer = AdaptationTrainer(adapt, run_dir, resume=True, loaded=fresh)
+        trainer = AdaptationTrainer(adapt, run_dir, resume=True, loaded=fresh, record_machine=save)
     else:
         trainer = AdaptationTrainer(options_adapt_config(config, run_dir, list(fresh.agent.info.task_names)),
                                     run_dir, loaded=fresh)
@@ -262,7 +264,7 @@ class AdaptationTrainer:
     """A Q-learning controller over a trained run's skills, learning tasks without a sketch."""
 
     def __init__(self, config: AdaptConfig, out: Path | str, resume: bool = False,
-                 loaded: LoadedRun | None = None):
+                 loaded: LoadedRun | None = None, record_machine: bool = True):
         self.config = config.validate()
         self.settings = config.q_settings()
         self.out = Path(out)
@@ -305,14 +307,19 @@ class AdaptationTrainer:
         self.print_lines = False
         self._saved_at = -math.inf  # the first round always writes one
         self._buffers()
+        #: one line when a resume runs on another CPU or library build than the last start
+        self.machine_note: str | None = None
         if resume:
             self._restore(runs.load_checkpoint(self.out / runs.CHECKPOINT))
+            if record_machine:  # not for a folder opened only to evaluate it
+                self.machine_note = record_start(self.out, self.episodes)
         else:
             if self.out.exists() and any(self.out.iterdir()):
                 raise FileExistsError(f"{self.out}: the adaptation folder exists and is not empty "
                                       f"(use --resume to continue it, or --out DIR)")
             self.out.mkdir(parents=True, exist_ok=True)
             runs.write_json_file(self.out / ADAPT_CONFIG, dataclasses.asdict(config))
+            record_start(self.out, 0)
         self.logger = MetricsLogger(self.out, tensorboard=config.tensorboard, keep_rows=self.round)
 
     # --- buffers and per-copy state --------------------------------------------

@@ -45,7 +45,14 @@ A run is one folder ``runs/<world>__<agent>__<seed>__<YYYYmmdd-HHMMSS>/`` (or
     the text of the world file the run started with (:func:`write_world_copy`);
     ``--resume`` refuses a world file that has changed since
     (:func:`check_world_unchanged`), and ``--world-file RUN/world.toml``
-    starts a new run on the same world.
+    starts a new run on the same world;
+``machine.json``
+    ``{"starts": [{"episodes": 0, "started": "2026-12-22T12:00:00+00:00",
+    "cpu": ..., "cpu_capability": "AVX2", "torch": "2.13.0", ...}, ...]}``:
+    the machine and library builds of each start and ``--resume``
+    (:mod:`sketchrl.training.machine`; :func:`read_machine`,
+    :func:`append_machine`), since a seed repeats a run bit for bit only on
+    the same CPU and builds.
 
 Two kinds of readers: the trainer and ``sketchrl eval`` need every field and
 get errors for anything missing (:func:`read_config`, :func:`read_metrics`,
@@ -83,6 +90,12 @@ TENSORBOARD = "tb"
 LOG = "train.log"
 #: a copy of the world file the run started with (``--resume`` refuses a world file that changed since)
 WORLD = "world.toml"
+#: the CPU and library builds of each start and resume (:mod:`sketchrl.training.machine`)
+MACHINE = "machine.json"
+#: what a new run writes before its first checkpoint (a folder holding only these died in its first round)
+STARTED_FILES = (CONFIG, METRICS, TENSORBOARD, LOG, WORLD, MACHINE)
+#: the small files that summarise a run in a repository (no checkpoint, no TensorBoard events)
+SUMMARY_FILES = (CONFIG, METRICS, EVAL, MACHINE)
 
 #: version of the checkpoint layout; a checkpoint of another format is refused
 CHECKPOINT_FORMAT = 1
@@ -522,6 +535,25 @@ def read_eval(path: Path | str) -> EvalResult:
         if result.get(name) is not None and not _is_number(result[name]):
             raise RunFolderError(path, f"key {name!r} must be a number, got {result[name]!r}")
     return result  # type: ignore[return-value]
+
+
+# --- machine.json ----------------------------------------------------------------
+def read_machine(run_dir: Path | str) -> list[dict[str, Any]]:
+    """The entries of a run's ``machine.json``, oldest first (none for a folder written before it existed)."""
+    path = Path(run_dir) / MACHINE
+    if not path.is_file():
+        return []
+    data = _read_json(path)
+    starts = data.get("starts") if isinstance(data, dict) else None
+    if not isinstance(starts, list) or not all(isinstance(s, dict) for s in starts):
+        raise RunFolderError(path, 'expected {"starts": [one object per start of the run]}')
+    return starts
+
+
+def append_machine(run_dir: Path | str, entry: Mapping[str, Any]) -> None:
+    """Add one start's entry to ``machine.json`` (written atomically)."""
+    starts = [*read_machine(run_dir), dict(entry)]
+    _write_atomically(Path(run_dir) / MACHINE, json.dumps({"starts": starts}, indent=2) + "\n")
 
 
 # --- zeroshot.json and other JSON files ----------------------------------------------

@@ -62,6 +62,7 @@ from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.curriculum import Curriculum, resolve_signal
 from sketchrl.training.learner import LOSS_KEYS, NonFiniteError
+from sketchrl.training.machine import record_start
 from sketchrl.training.metrics import MetricsLogger
 from sketchrl.training.offpolicy import make_learner
 from sketchrl.training.runs import CheckpointError, load_checkpoint, save_checkpoint
@@ -185,6 +186,8 @@ class Trainer:
         self.attempt_rounds = 0
         #: one line about metrics.jsonl lines dropped on resume (None: nothing dropped)
         self.resume_note: str | None = None
+        #: one line when a resume runs on another CPU or library build than the run's last start
+        self.machine_note: str | None = None
         if resume:
             runs.check_world_unchanged(self.run_dir, spec.path)
             path = self.run_dir / runs.CHECKPOINT
@@ -199,6 +202,7 @@ class Trainer:
             # the rows the checkpoint covers must be intact before any training (runs.check_metrics_for_resume)
             self.resume_note = runs.check_metrics_for_resume(
                 self.run_dir, self.round, {"updates": self.updates, "episodes": self.episodes})
+            self.machine_note = record_start(self.run_dir, self.episodes)
         else:
             if config.init_from:
                 self._init_from(Path(config.init_from))
@@ -235,6 +239,7 @@ class Trainer:
         d.mkdir(parents=True, exist_ok=True)
         save_config(self.config, d)
         runs.write_world_copy(d, self.env.spec.path)
+        record_start(d, 0)
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -55,7 +55,10 @@ def test_as_authors_presets():
     args = p.train_args("runs")
     assert args[args.index("--sampler") + 1] == "episodes" and args[args.index("--num-envs") + 1] == "100"
     assert args[args.index("--forced-stop") + 1] == "authors"
-    assert "--advance-weights" not in preset("maze-independent-authors").train_args()
+    independent = preset("maze-independent-authors").train_args()
+    assert "--advance-weights" not in independent
+    for run_args in (args, independent):  # their per-task critic starts from their unit-scaling draw
+        assert run_args[run_args.index("--critic-init") + 1] == "unit-scaling"
 
 
 def test_option_critic_as_the_authors_ran_it_joins_figure_4_and_table_1_under_its_own_label(tmp_path):

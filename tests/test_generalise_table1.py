@@ -44,8 +44,11 @@ def test_table1_means_over_seeds_with_the_papers_numbers(tmp_path):
 
 
 def test_table1_prefers_a_baseline_run_as_the_authors_ran_it(tmp_path):
-    authors = dict(sampler="episodes", num_envs=100, forced_stop="authors", advance_weights="uniform")
+    authors = dict(sampler="episodes", num_envs=100, forced_stop="authors", advance_weights="uniform",
+                   critic_init="unit-scaling")
     ours = write_run(tmp_path, "joint", "craft", "joint", {"make plank": 0.2})
+    zeros = write_run(tmp_path, "joint-authors-critic-zeros", "craft", "joint", {"make plank": 0.4},
+                      **{**authors, "critic_init": "zeros"})  # their sampling, not their critic init
     theirs = write_run(tmp_path, "joint-authors", "craft", "joint", {"make plank": 0.5}, **authors)
     held = write_run(tmp_path, "joint-authors-held", "craft", "joint", TASKS, hold_out=["make bed", "make axe"],
                      **authors)
@@ -54,7 +57,7 @@ def test_table1_prefers_a_baseline_run_as_the_authors_ran_it(tmp_path):
                   "make axe": {"success": 0.02, "reward": 0.02, "episodes": 10}},
         "mean_reward": 0.01, "hold_out": ["make bed", "make axe"]}))
     other = write_run(tmp_path, "joint-other", "craft", "joint", {"make plank": 0.9}, sampler="episodes")
-    runs = load_runs([ours, theirs, held, other])
+    runs = load_runs([ours, theirs, held, other, zeros])
     full, held_runs, settings = tables.table1_runs(runs, "joint")
     assert [r.name for r in full] == ["joint-authors"] and [r.name for r in held_runs] == ["joint-authors-held"]
     assert settings == "authors'"

@@ -88,13 +88,16 @@ ROBUST: Mapping[str, Preset] = {
     for world, fig in (("craft", "Figure 4a"), ("maze", "Figure 4b"))
 }
 
-#: the sampling and STOP settings of the authors' own runs of the baselines (docs/baselines.md): every
-#: update from 100 fresh episodes run to completion (the first 2000 chosen steps kept), the forced STOP on
-#: the cap-th step of a subtask, and (joint) uniform task weights in the first round after l_max grows.
-#: The independent agent's own settings (collapsed sketches, subtask cap 100) come with the agent.
+#: the settings of the authors' own runs of the baselines (docs/baselines.md): every update from 100 fresh
+#: episodes run to completion (the first 2000 chosen steps kept), the forced STOP on the cap-th step of a
+#: subtask, the per-task linear critic starting from their unit-scaling draw over its input, and (joint)
+#: uniform task weights in the first round after l_max grows. The independent agent's own settings
+#: (collapsed sketches, subtask cap 100) come with the agent.
 AUTHORS_SETTINGS: Mapping[str, Mapping[str, str]] = {
-    "joint": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors", "advance_weights": "uniform"},
-    "independent": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors"},
+    "joint": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors", "critic_init": "unit-scaling",
+              "advance_weights": "uniform"},
+    "independent": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors",
+                    "critic_init": "unit-scaling"},
     # their "Opt-Crit": fresh options under the Q controller, every task weighted (docs/baselines-options.md)
     "option-critic": {"oc_variant": "authors", "curriculum": "weight"},
 }

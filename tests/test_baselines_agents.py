@@ -67,7 +67,7 @@ def test_joint_sketch_slots_widen_the_input_with_zero_slots_and_shrink_the_init(
     assert float(code[:, :, 3:].abs().sum()) == 0.0  # the extra slots are never set
     np.testing.assert_array_equal(code[:, :, :3].numpy(), narrow.sketch_code.reshape(3, 3, 3).numpy())
     # unit scaling over the wider fan-in: 1.43 sqrt(3 / 18) against 1.43 sqrt(3 / 12)
-    assert float(wide.policy.w1.abs().max()) <= 1.43 * (3 / 18) ** 0.5 < float(narrow.policy.w1.abs().max())
+    assert float(wide.policy.w1.detach().abs().max()) <= 1.43 * (3 / 18) ** 0.5 < float(narrow.policy.w1.detach().abs().max())
     with pytest.raises(ValueError, match="fewer than the world's 3 symbols"):
         JointAgent(info, TrainConfig(agent="joint", joint_sketch_slots=2).agent_config())
     with pytest.raises(ValueError, match="--joint-sketch-slots must be an integer >= 1"):

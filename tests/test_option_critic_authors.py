@@ -36,6 +36,8 @@ def test_the_options_are_k_fresh_subpolicies_tied_to_no_symbol(tmp_path):
     assert t.tasks == TASKS and t.config.task_weighting  # the run's tasks, weighted by the default curriculum
     saved = runs.read_config(tmp_path / "run")
     assert saved.agent == "option-critic" and saved.oc_variant == "authors"
+    # config.json records what the adaptation trainer does, not the defaults' "auto" (decided for the shared one)
+    assert (saved.learner, saved.off_policy_correction, saved.overlap) == ("torch", "none", False)
     assert ad.options_trainer(config(options=3), tmp_path / "k3").skills.names == ("option 0", "option 1", "option 2")
 
 

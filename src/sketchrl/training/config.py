@@ -280,10 +280,12 @@ class TrainConfig:
         and the critic linear. ``--off-policy-correction auto``: truncated-is for agents trained by
         the ac rule with a discrete stateless policy (modular, independent, joint) under the local
         streaming sampler, else none. ``--overlap`` unset: on exactly where the correction is.
+        Option-critic as the authors ran it (:attr:`trains_options`) is trained by the adaptation
+        trainer, which has neither: the torch learner, no correction, no overlap.
         """
         from sketchrl.agents.ac_gradient import CRITIC_LAYOUT
 
-        ac = self.update == "ac" and not getattr(agent_cls, "update_rule", "")
+        ac = self.update == "ac" and not getattr(agent_cls, "update_rule", "") and not self.trains_options
         corrects = (ac and getattr(agent_cls, "action_kind", "discrete") == "discrete"
                     and not hasattr(agent_cls, "reset_memory") and self.ray is None and self.sampler == "stream")
         changes: dict[str, Any] = {}

@@ -76,7 +76,7 @@ def test_termination_gradient_known_answer():
     losses = option_critic_losses(agent, **tiny_episode(), gamma=GAMMA, xi=XI, head=CategoricalStop())
     # rows 1 and 2 carried option 0 into x1: beta_0(x1) (Q(x1, 0) - V(x1) + xi) each
     a = 0.3 - 0.9 + XI
-    assert float(losses["termination"]) == pytest.approx(2 * 0.5 * a, abs=1e-6)
+    assert float(losses["termination"].detach()) == pytest.approx(2 * 0.5 * a, abs=1e-6)
     losses["termination"].backward()
     # d beta / d bias = beta (1 - beta) = 0.25; x1 is feature 1
     assert agent.beta.bias.grad[0].tolist() == pytest.approx([2 * 0.25 * a, 0.0], abs=1e-6)

@@ -97,7 +97,7 @@ def test_q_loss_target_is_intra_option_q_learning():
     # targets: 0.9 * U(0, x1) = 0.54; 0.9 * ((1 - .25) 0.6 + .25 * 0.9) = 0.6075; terminal: 1
     q = [0.5, 0.6, 0.9]
     expect = np.mean([(q[0] - 0.54) ** 2, (q[1] - 0.9 * (0.75 * 0.6 + 0.25 * 0.9)) ** 2, (q[2] - 1.0) ** 2])
-    assert float(loss) == pytest.approx(expect, abs=1e-6)
+    assert float(loss.detach()) == pytest.approx(expect, abs=1e-6)
 
 
 def test_feature_linear_sparse_equals_dense():

@@ -2,8 +2,8 @@
 
 A seed fixes every random draw, so a run repeats bit for bit on the same CPU
 with the same builds of torch, numpy and numba. On another CPU the same
-kernels may take other vector paths (torch picks AVX2 or AVX-512 at run time)
-and round differently in the last bit; reinforcement learning amplifies such
+kernels may take other vector paths (torch picks AVX2 or AVX-512 at run time,
+numba compiles for the CPU it runs on) and round differently in the last bit; reinforcement learning amplifies such
 a difference within a round or two into other episodes and other numbers.
 Each run folder therefore records these facts in ``machine.json`` (one entry
 per start and per ``--resume``, :func:`sketchrl.training.runs.record_machine`),

@@ -244,7 +244,7 @@ def options_trainer(config: TrainConfig, run_dir: Path | str, resume: bool = Fal
     ``save``: write config.json and the machine.json entry, as a new or resumed run does; not when the
     folder is opened only to evaluate it)."""
     run_dir = Path(run_dir)
-    config = config.resolve(agent_class_for(dataclasses.replace(config, agent="modular")))
+    config = config.resolve(agent_class_for(config))
     fresh = fresh_options(config, run_dir)
     if resume:
         adapt = AdaptConfig.load(run_dir / ADAPT_CONFIG)

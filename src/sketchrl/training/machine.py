@@ -3,10 +3,11 @@
 A seed fixes every random draw, so a run repeats bit for bit on the same CPU
 with the same builds of torch, numpy and numba. On another CPU the same
 kernels may take other vector paths (torch picks AVX2 or AVX-512 at run time,
-numba compiles for the CPU it runs on) and round differently in the last bit; reinforcement learning amplifies such
-a difference within a round or two into other episodes and other numbers.
-Each run folder therefore records these facts in ``machine.json`` (one entry
-per start and per ``--resume``, :func:`sketchrl.training.runs.record_machine`),
+numba compiles for the CPU it runs on) and round differently in the last bit;
+reinforcement learning amplifies such a difference within a round or two
+into other episodes and other numbers. Each run folder therefore records
+these facts in ``machine.json`` (one entry per start and per ``--resume``,
+:func:`record_start`),
 and a resume on a machine whose facts differ says so
 (docs/experiments.md, "What the same seed repeats").
 """
@@ -82,7 +83,7 @@ def record_start(run_dir: Path | str, episodes: int, facts: dict[str, str | int]
     facts = machine_facts() if facts is None else facts
     before = runs.read_machine(run_dir)
     started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    runs.append_machine(run_dir, {"episodes": int(episodes), "started": started, **facts})
+    runs.write_machine(run_dir, [*before, {"episodes": int(episodes), "started": started, **facts}])
     if not before:
         return None
     changed = rounding_differences(before[-1], facts)

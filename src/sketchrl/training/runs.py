@@ -51,7 +51,7 @@ A run is one folder ``runs/<world>__<agent>__<seed>__<YYYYmmdd-HHMMSS>/`` (or
     "cpu": ..., "cpu_capability": "AVX2", "torch": "2.13.0", ...}, ...]}``:
     the machine and library builds of each start and ``--resume``
     (:mod:`sketchrl.training.machine`; :func:`read_machine`,
-    :func:`append_machine`), since a seed repeats a run bit for bit only on
+    :func:`write_machine`), since a seed repeats a run bit for bit only on
     the same CPU and builds.
 
 Two kinds of readers: the trainer and ``sketchrl eval`` need every field and
@@ -550,10 +550,9 @@ def read_machine(run_dir: Path | str) -> list[dict[str, Any]]:
     return starts
 
 
-def append_machine(run_dir: Path | str, entry: Mapping[str, Any]) -> None:
-    """Add one start's entry to ``machine.json`` (written atomically)."""
-    starts = [*read_machine(run_dir), dict(entry)]
-    _write_atomically(Path(run_dir) / MACHINE, json.dumps({"starts": starts}, indent=2) + "\n")
+def write_machine(run_dir: Path | str, starts: Sequence[Mapping[str, Any]]) -> None:
+    """Write ``machine.json`` with these entries, oldest first (atomically)."""
+    _write_atomically(Path(run_dir) / MACHINE, json.dumps({"starts": [dict(s) for s in starts]}, indent=2) + "\n")
 
 
 # --- zeroshot.json and other JSON files ----------------------------------------------

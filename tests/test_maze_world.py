@@ -457,5 +457,72 @@ def test_the_authors_light_world_file_loads():
     world = env.world
     assert world.config.doorway_sensing == "door"
     assert world.config.extra_door_directions == ("right", "up")
+    assert (world.config.extra_door_rooms, world.config.shared_key_cell) == ("has-all-neighbours", "last")
     assert [t.sketch for t in world.spec.tasks][:5] == [
         ("left", "left"), ("left", "up"), ("right", "up"), ("down", "left"), ("down", "right")]
+
+
+def reset_all(world, seed=0):
+    from sketchrl import rng
+
+    n = world.num_envs
+    tasks = np.arange(n, dtype=np.int64) % len(world.spec.tasks)
+    world.reset(np.ones(n, bool), tasks, rng.seed_states(seed + np.arange(n)))
+    return tasks
+
+
+def test_extra_door_rooms_all_neighbours_never_start_in_the_last_row_or_column():
+    """``extra_door_rooms = "has-all-neighbours"`` with right / up: an extra door's room is never the last
+    column or row (the authors' rule), where the default draws them there too."""
+    def extra_doors(world, tasks):
+        rooms = []
+        for i, t in enumerate(tasks):
+            walk = len(world.spec.tasks[t].sketch)
+            for d in range(walk, int(world.n_doors[i])):
+                rooms.append((*world.door_rooms[i, d, :2], *world.rooms[i], *world.door_rooms[i, d, 2:]))
+        return np.array(rooms)
+
+    up = lambda d: d["maze"].update(extra_door_directions=["right", "up"])  # noqa: E731
+    authors = MazeWorld(spec_from(lambda d: (up(d), d["maze"].update(extra_door_rooms="has-all-neighbours"))), 3000)
+    default = MazeWorld(spec_from(up), 3000)
+    a = extra_doors(authors, reset_all(authors))
+    b = extra_doors(default, reset_all(default))
+    assert len(a) > 1000 and len(b) > 1000
+    # (rx, ry, rooms_x, rooms_y, to_x, to_y)
+    assert (a[:, 0] <= a[:, 2] - 2).all() and (a[:, 1] <= a[:, 3] - 2).all()
+    assert ((b[:, 0] == b[:, 2] - 1) | (b[:, 1] == b[:, 3] - 1)).any()
+    for rows in (a, b):  # both rules lead to a room on the board
+        assert ((rows[:, 4] < rows[:, 2]) & (rows[:, 5] < rows[:, 3])).all()
+    with pytest.raises(WorldFileError, match="maze.extra_door_rooms"):
+        MazeWorld(spec_from(lambda d: d["maze"].update(extra_door_rooms="any")), 1)
+
+
+def test_shared_key_cell_last_replaces_the_earlier_key_and_opens_its_door():
+    """``shared_key_cell = "last"``: no two keys on one cell, and the replaced key's door is open;
+    the default keeps both keys (one USE there opens both doors)."""
+    def key_cells(world):
+        shared = replaced_open = locked_without_key = 0
+        for i in range(world.num_envs):
+            keys = world.keys(i)
+            cells = [(x, y) for x, y, _ in keys]
+            shared += len(cells) - len(set(cells))
+            held = {d for _, _, d in keys}
+            for d, (_, _, locked) in enumerate(world.doors(i)):
+                locked_without_key += locked and d not in held
+            replaced_open += int(world.n_keys[i]) - len(keys)
+        return shared, replaced_open, locked_without_key
+
+    last = MazeWorld(spec_from(lambda d: d["maze"].update(shared_key_cell="last")), 4000)
+    both = MazeWorld(spec_from(), 4000)
+    reset_all(last)
+    reset_all(both)
+    shared, replaced, orphan = key_cells(last)
+    assert shared == 0 and replaced > 20 and orphan == 0
+    for i in range(last.num_envs):  # a replaced key's door is open
+        for k in range(int(last.n_keys[i])):
+            if not last.key_alive[i, k]:
+                assert not last.door_locked[i, last.key_door[i, k]]
+    shared, replaced, orphan = key_cells(both)
+    assert shared > 20 and replaced == 0 and orphan == 0
+    with pytest.raises(WorldFileError, match="maze.shared_key_cell"):
+        MazeWorld(spec_from(lambda d: d["maze"].update(shared_key_cell="first")), 1)

@@ -41,6 +41,15 @@ class MazeLayout(NamedTuple):
     extra_door_key_probability: float
     key_offset_min: int
     key_offset_max: int
+    #: extra_door_rooms "has-all-neighbours": the room of an extra door is drawn first, from the rooms
+    #: with these margins (rooms kept free on the low / high side of each axis), then its direction
+    extra_rooms_all: bool
+    extra_margin_lo_x: int
+    extra_margin_hi_x: int
+    extra_margin_lo_y: int
+    extra_margin_hi_y: int
+    #: shared_key_cell "last": a key dropped on a cell holding another key replaces it (that door opens)
+    key_replaces: bool
 
 
 class MazeState(NamedTuple):
@@ -79,7 +88,7 @@ def _door_cell(size, rx, ry, dx, dy):
 
 
 @nb.njit(cache=True, inline="always")
-def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, s):
+def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, key_replaces, s):
     (_, _, _, _, n_doors, door_x, door_y, door_rooms, door_locked, n_keys, key_x, key_y, key_door,
      key_alive) = s
     x, y = _door_cell(size, rx, ry, dx, dy)
@@ -100,6 +109,11 @@ def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, s):
         k = n_keys[i]
         key_x[i, k] = size * rx + c + key_lo + rng.next_int(states, i, key_hi - key_lo + 1)
         key_y[i, k] = size * ry + c + key_lo + rng.next_int(states, i, key_hi - key_lo + 1)
+        if key_replaces:
+            for j in range(k):
+                if key_alive[i, j] and key_x[i, j] == key_x[i, k] and key_y[i, j] == key_y[i, k]:
+                    key_alive[i, j] = False
+                    door_locked[i, key_door[i, j]] = False
         key_door[i, k] = d
         key_alive[i, k] = True
         door_locked[i, d] = True
@@ -110,7 +124,7 @@ def _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, s):
 def reset_kernel(mask, tasks, states, layout, s):
     """Build the mazes of the copies in ``mask`` for their ``tasks`` (a MazeLayout, a MazeState)."""
     (walk_dx, walk_dy, walk_len, bbox, extra_dx, extra_dy, size, extra_max, extra_tries, key_p, extra_key_p,
-     key_lo, key_hi) = layout
+     key_lo, key_hi, rooms_all, lo_x, hi_x, lo_y, hi_y, key_replaces) = layout
     rooms, start, goal, pos, n_doors, _, _, _, _, n_keys, _, _, _, key_alive = s
     for i in range(mask.shape[0]):
         if not mask[i]:
@@ -133,21 +147,30 @@ def reset_kernel(mask, tasks, states, layout, s):
         for k in range(walk_len[t]):
             dx = walk_dx[t, k]
             dy = walk_dy[t, k]
-            _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, s)
+            _add_door(i, states, size, rx, ry, dx, dy, key_p, key_lo, key_hi, key_replaces, s)
             rx += dx
             ry += dy
         goal[i, 0] = rx
         goal[i, 1] = ry
         if rooms_x > 1 and rooms_y > 1:
             for _ in range(extra_tries * min(rooms_x, rooms_y)):
-                e = rng.next_int(states, i, extra_dx.shape[0])
-                dx = extra_dx[e]
-                dy = extra_dy[e]
-                lo_x = max(0, -dx)
-                lo_y = max(0, -dy)
-                px = lo_x + rng.next_int(states, i, rooms_x - abs(dx))
-                py = lo_y + rng.next_int(states, i, rooms_y - abs(dy))
-                _add_door(i, states, size, px, py, dx, dy, extra_key_p, key_lo, key_hi, s)
+                if rooms_all:
+                    free_x = rooms_x - lo_x - hi_x
+                    free_y = rooms_y - lo_y - hi_y
+                    if free_x <= 0 or free_y <= 0:
+                        continue
+                    px = lo_x + rng.next_int(states, i, free_x)
+                    py = lo_y + rng.next_int(states, i, free_y)
+                    e = rng.next_int(states, i, extra_dx.shape[0])
+                    dx = extra_dx[e]
+                    dy = extra_dy[e]
+                else:
+                    e = rng.next_int(states, i, extra_dx.shape[0])
+                    dx = extra_dx[e]
+                    dy = extra_dy[e]
+                    px = max(0, -dx) + rng.next_int(states, i, rooms_x - abs(dx))
+                    py = max(0, -dy) + rng.next_int(states, i, rooms_y - abs(dy))
+                _add_door(i, states, size, px, py, dx, dy, extra_key_p, key_lo, key_hi, key_replaces, s)
         for k in range(n_keys[i], key_alive.shape[1]):
             key_alive[i, k] = False
         pos[i, 0] = size * start[i, 0] + size // 2

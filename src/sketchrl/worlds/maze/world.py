@@ -55,10 +55,15 @@ Conventions
   ``key_probability`` it gets a key in the room before it (the room the walk
   leaves through it) at centre + (dx, dy), dx and dy drawn from
   ``key_offset_min .. key_offset_max``. Extra doors follow the rule in the
-  world file; an extra door's key lies in the room the try started from. A
-  door is impassable while its key lies on the board; USE while standing on a
-  key picks it up (all keys on that cell, if several share it) and opens
-  their doors. USE anywhere else does nothing. Keys do not block moves.
+  world file (``extra_door_rooms``: by default the direction is drawn first,
+  then a room with a neighbour that way; ``"has-all-neighbours"`` draws the
+  room first, among those with a neighbour in every listed direction, then
+  the direction, as the authors' light world); an extra door's key lies in
+  the room the try started from. A door is impassable while its key lies on
+  the board; USE while standing on a key picks it up (all keys on that cell,
+  if several share it) and opens their doors. With ``shared_key_cell =
+  "last"`` a key drawn on another key's cell replaces it instead, and that
+  door is open from the start (the authors' keys are a dict keyed by cell). USE anywhere else does nothing. Keys do not block moves.
 * Features (12 floats): three groups of four directional sensors, in this
   order: locked doors (0-3), open doors (4-7), keys (8-11). In each group
   the sensors are [x_obj <= x, x_obj >= x, y_obj <= y, y_obj >= y] (the
@@ -126,6 +131,10 @@ SENSOR_NAMES = ("x<=", "x>=", "y<=", "y>=")
 FEATURE_NAMES = tuple(f"{g} {s}" for g in FEATURE_GROUPS for s in SENSOR_NAMES)
 #: ``[maze] doorway_sensing`` values (optional key, default "room")
 DOORWAY_SENSING = ("room", "door")
+#: ``[maze] extra_door_rooms`` values (optional key, default "has-neighbour")
+EXTRA_DOOR_ROOMS = ("has-neighbour", "has-all-neighbours")
+#: ``[maze] shared_key_cell`` values (optional key, default "both")
+SHARED_KEY_CELL = ("both", "last")
 #: the tiles a picture of the maze shows, each with a glyph and colour in ``[render]``
 TILES = ("wall", "floor", "goal", "locked_door", "open_door", "key", "agent")
 
@@ -146,6 +155,13 @@ class MazeConfig:
     #: what an agent standing in a doorway senses: "room" (the objects of its room, the room
     #: right of / above the wall) or "door" (that door alone, as the authors' light world)
     doorway_sensing: str
+    #: which room an extra door starts from: "has-neighbour" (the direction first, then a room with a
+    #: neighbour that way) or "has-all-neighbours" (first a room with a neighbour in every one of
+    #: ``extra_door_directions``, then the direction, as the authors' light world)
+    extra_door_rooms: str
+    #: two keys drawn on one cell: "both" (both lie there, one USE picks up both) or "last" (the later
+    #: replaces the earlier, whose door is then open from the start, as the authors' light world)
+    shared_key_cell: str
     moves: Mapping[str, tuple[int, int]]
     glyphs: Mapping[str, str]
     colours: Mapping[str, tuple[int, int, int]]
@@ -166,6 +182,14 @@ def _probability(table: Mapping[str, Any], key: str, path, where: str) -> float:
     value = float(require(table, key, (int, float), path, where))
     if not 0.0 <= value <= 1.0:
         raise WorldFileError(path, f"{where}.{key}", f"a probability must be in [0, 1], got {value}")
+    return value
+
+
+def _choice(table: Mapping[str, Any], key: str, choices: tuple[str, ...], path) -> str:
+    """An optional ``[maze]`` key that names one of ``choices`` (the first is the default)."""
+    value = table.get(key, choices[0])
+    if value not in choices:
+        raise WorldFileError(path, f"maze.{key}", f"must be one of {', '.join(choices)}, got {value!r}")
     return value
 
 
@@ -215,10 +239,9 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
     radius = float(require(table, "sensor_radius", (int, float), path, where))
     if not radius > 0:
         raise WorldFileError(path, "maze.sensor_radius", f"must be > 0, got {radius}")
-    doorway_sensing = table.get("doorway_sensing", "room")
-    if doorway_sensing not in DOORWAY_SENSING:
-        raise WorldFileError(path, "maze.doorway_sensing",
-                             f"must be one of {', '.join(DOORWAY_SENSING)}, got {doorway_sensing!r}")
+    doorway_sensing = _choice(table, "doorway_sensing", DOORWAY_SENSING, path)
+    extra_door_rooms = _choice(table, "extra_door_rooms", EXTRA_DOOR_ROOMS, path)
+    shared_key_cell = _choice(table, "shared_key_cell", SHARED_KEY_CELL, path)
     glyphs, colours = _load_render(spec)
     return MazeConfig(
         room_size=room_size,
@@ -231,6 +254,8 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
         key_offset_max=hi,
         sensor_radius=radius,
         doorway_sensing=doorway_sensing,
+        extra_door_rooms=extra_door_rooms,
+        shared_key_cell=shared_key_cell,
         moves=moves,
         glyphs=glyphs,
         colours=colours,
@@ -336,7 +361,11 @@ class MazeWorld(World):
             room_size=cfg.room_size, extra_rooms_max=cfg.extra_rooms_max,
             extra_door_tries=cfg.extra_door_tries_per_room, key_probability=cfg.key_probability,
             extra_door_key_probability=cfg.extra_door_key_probability,
-            key_offset_min=cfg.key_offset_min, key_offset_max=cfg.key_offset_max)
+            key_offset_min=cfg.key_offset_min, key_offset_max=cfg.key_offset_max,
+            extra_rooms_all=cfg.extra_door_rooms == "has-all-neighbours",
+            extra_margin_lo_x=max(0, -int(self._extra_dx.min())), extra_margin_hi_x=max(0, int(self._extra_dx.max())),
+            extra_margin_lo_y=max(0, -int(self._extra_dy.min())), extra_margin_hi_y=max(0, int(self._extra_dy.max())),
+            key_replaces=cfg.shared_key_cell == "last")
         self._state_t, self._layout_t = tuple(self.state), tuple(self._layout)
         self._step_state = tuple(getattr(self.state, f) for f in STEP_FIELDS)
         self._feature_state = tuple(getattr(self.state, f) for f in FEATURE_FIELDS)

@@ -449,11 +449,8 @@ def test_world_rejects_bad_actions_and_buffers():
 
 
 def test_the_authors_light_world_file_loads():
-    """examples/maze_authors: the authors' layout (their D = y + 1 = "up" here) and doorway sensing."""
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "examples" / "maze_authors" / "maze_authors.toml"
-    env = make_sketch_env("maze", 2, world_file=str(path))
+    """The shipped variant "authors": their layout (their D = y + 1 = "up" here) and doorway sensing."""
+    env = make_sketch_env("maze", 2, world_file="authors")
     world = env.world
     assert world.config.doorway_sensing == "door"
     assert world.config.extra_door_directions == ("right", "up")
@@ -526,3 +523,21 @@ def test_shared_key_cell_last_replaces_the_earlier_key_and_opens_its_door():
     assert shared > 20 and replaced == 0 and orphan == 0
     with pytest.raises(WorldFileError, match="maze.shared_key_cell"):
         MazeWorld(spec_from(lambda d: d["maze"].update(shared_key_cell="first")), 1)
+
+
+def test_world_file_names_a_shipped_variant_or_a_path(tmp_path):
+    """``world_file="authors"`` is the package's maze_authors.toml; an unknown bare name lists the variants."""
+    from sketchrl.worlds.registry import world_entry
+
+    entry = world_entry("maze")
+    assert entry.shipped_variants() == ("authors",)
+    path = entry.resolve_world_file("authors")
+    assert path.name == "maze_authors.toml" and path.parent == entry.world_file_path().parent
+    assert entry.resolve_world_file(None) == entry.world_file_path()
+    own = tmp_path / "mine.toml"
+    own.write_text(entry.world_file_path().read_text())
+    assert entry.resolve_world_file(str(own)) == own
+    with pytest.raises(ValueError, match=r"ships no variant .*shipped: authors"):
+        entry.resolve_world_file("author")
+    with pytest.raises(ValueError, match="ships no variant"):
+        make_world("maze", 1, "author")

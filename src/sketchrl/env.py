@@ -33,7 +33,7 @@ def world_class(name: str) -> type[World]:
 def make_world(name: str, num_envs: int = 1, world_file: str | None = None, **kwargs: Any) -> World:
     """A batched world by name, from its registered world file or ``world_file``."""
     entry = world_entry(name)
-    spec: WorldSpec = load_world_spec(world_file or entry.world_file_path(), expected_name=name)
+    spec: WorldSpec = load_world_spec(entry.resolve_world_file(world_file), expected_name=name)
     return entry.load_class()(spec, num_envs, **kwargs)
 
 

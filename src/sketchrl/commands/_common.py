@@ -53,9 +53,7 @@ def world_task_names(world: str, world_file: str | None = None) -> list[str]:
     from sketchrl.spec import load_world_spec
     from sketchrl.worlds.registry import world_entry
 
-    entry = world_entry(world)
-    path = world_file or entry.world_file_path()
-    return list(load_world_spec(path, expected_name=world).task_names)
+    return list(load_world_spec(world_entry(world).resolve_world_file(world_file), expected_name=world).task_names)
 
 
 def positive_float(text: str) -> float:

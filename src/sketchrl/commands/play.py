@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("world", help=f"world name ({discrete})")
     parser.add_argument("--task", help="task to play (default: a random task each episode)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
-    parser.add_argument("--world-file", help="a world file to use instead of the built-in one")
+    parser.add_argument("--world-file", help="a world file to use instead of the built-in one: a path, or the name of a shipped variant (maze: authors, the authors' light-world layout)")
     parser.add_argument("--episodes", type=int, default=0, help="stop after this many episodes (0: no limit)")
 
 

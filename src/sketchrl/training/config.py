@@ -85,7 +85,7 @@ class TrainConfig:
 
     # --- what is trained
     world: str = _f("craft", "world name (craft, maze, cliff)")
-    world_file: str | None = _f(None, "a world file (TOML) to use instead of the built-in one")
+    world_file: str | None = _f(None, "a world file (TOML) to use instead of the built-in one: a path, or the name of a shipped variant (maze: authors, the authors' light-world layout)")
     agent: str = _f("modular", "agent name (modular, joint, independent, option-critic, q-automaton)")
     tasks: list[str] | None = _f(None, "tasks to train on (default: all tasks of the world)", nargs="+")
     init_from: str | None = _f(None, "start from the agent's weights (and observation statistics) in this run folder's checkpoint, with a fresh optimiser, curriculum and counters: a new stage of training, e.g. longer paths after the one-segment ones (same world, agent and model settings)")

@@ -75,6 +75,29 @@ class WorldEntry:
             return Path(self.world_file)
         return Path(str(resources.files(__package__).joinpath(self.name, f"{self.name}.toml")))
 
+    def shipped_variants(self) -> tuple[str, ...]:
+        """Names of the other world files shipped for this world: ``<name>/<name>_<variant>.toml``."""
+        folder = resources.files(__package__).joinpath(self.name)
+        if not folder.is_dir():
+            return ()
+        prefix = f"{self.name}_"
+        return tuple(sorted(f.name[len(prefix):-len(".toml")] for f in folder.iterdir()
+                            if f.name.startswith(prefix) and f.name.endswith(".toml")))
+
+    def resolve_world_file(self, world_file: str | Path | None) -> Path:
+        """The world file to load: the default for None, the shipped variant for a bare name
+        (``"authors"`` -> ``<name>/<name>_authors.toml``), else the path as given."""
+        if world_file is None:
+            return self.world_file_path()
+        text = str(world_file)
+        if "/" in text or "\\" in text or text.endswith(".toml") or Path(text).exists():
+            return Path(text)
+        variants = self.shipped_variants()
+        if text not in variants:
+            raise ValueError(f"world file {text!r}: not a path, and world {self.name!r} ships no variant of that "
+                             f"name (shipped: {', '.join(variants) or 'none'}; a path needs a '/' or '.toml')")
+        return Path(str(resources.files(__package__).joinpath(self.name, f"{self.name}_{text}.toml")))
+
 
 def _import(target: str) -> Any:
     module, attr = target.split(":")

@@ -13,7 +13,7 @@ from sketchrl.agents.policy import CategoricalStop
 from sketchrl.training import runs
 from sketchrl.training.config import TrainConfig
 from sketchrl.training.curriculum import Curriculum
-from sketchrl.training.episode_sampler import EpisodeSampler
+from sketchrl.training.episode_sampler import EpisodeSampler, last_step_first
 from sketchrl.training.sampler import LockstepSampler
 from sketchrl.training.trainer import Trainer, build_agent_for, build_env, resume
 from training_toy import stable, toy_configs
@@ -126,6 +126,34 @@ def test_episode_sampler_batch_sizes_counts_and_returns(toy):
     assert len(batch.obs) == 50 and batch.returns.shape == (50,) and batch.reward.shape == (50,)
     # returns are 0.9^k * the final reward within an episode (reward only at the end): never above 1
     assert float(batch.returns.max()) <= 1.0
+
+
+def test_last_step_first_reverses_each_segment():
+    assert last_step_first(np.array([3, 2])).tolist() == [2, 1, 0, 4, 3]
+    assert last_step_first(np.array([1, 0, 2])).tolist() == [0, 2, 1]
+    assert last_step_first(np.array([], np.int64)).tolist() == []
+
+
+def test_episode_sampler_cut_episode_keeps_its_last_steps(toy):
+    """As the authors' batch: episodes in order, each last step first, so the episode the cut falls in
+    contributes its final steps (the largest returns), not its first."""
+    cfg = toy(max_subtask_steps=10, forced_stop="authors", num_envs=4, tasks=["left"])
+    env = build_env(cfg, 4, tasks=["left"])
+    agent = VersionAgent(build_agent_for(cfg, env).info, build_agent_for(cfg, env).config)  # always 'left'
+    full = EpisodeSampler(env, torch.Generator().manual_seed(0), 0.9, 10_000)
+    full.restart(0)
+    whole = full.sample(agent, 1)
+    lengths = whole.episode_length
+    assert (lengths == lengths[0]).all()  # every episode: 9 lefts (the start is 2..8 cells out) and the forced STOP
+    chosen = int(lengths[0]) - 1
+    cut = EpisodeSampler(env, torch.Generator().manual_seed(0), 0.9, 10_000)
+    cut.restart(0)
+    batch = cut.sample(agent, chosen + 2)
+    first, tail = batch.returns[:chosen], batch.returns[chosen:]
+    assert float(first.max()) > 0  # walking left reaches the goal: the forced final STOP pays
+    # the first episode whole, last step first (returns falling), then the second episode's last two steps
+    np.testing.assert_allclose(first.numpy(), 0.9 ** np.arange(1, chosen + 1), rtol=1e-6)
+    np.testing.assert_allclose(tail.numpy(), [0.9, 0.81], rtol=1e-6)
 
 
 def test_episode_sampler_records_which_episodes_completed(toy):

@@ -5,11 +5,15 @@ The paper's authors (their ``trainers/curriculum.py``) fill an update like this:
 * a *rollout* starts ``num_envs`` (they used 100) fresh episodes, tasks drawn
   with the round's weights, and steps them in lockstep under the current
   policy until every one has ended (the episode cap bounds it);
-* their transitions are kept episode after episode, in time order, without
-  the forced STOP steps (the authors' model keeps only the chosen actions; a
-  forced STOP's reward still flows into the earlier steps' returns);
+* their transitions are kept episode after episode, each episode last step
+  first (their ``experience`` walks an episode backwards to sum its returns,
+  appending as it goes), without the forced STOP steps (the authors' model
+  keeps only the chosen actions; a forced STOP's reward still flows into the
+  earlier steps' returns);
 * rollouts repeat until at least ``batch_transitions`` transitions exist; the
-  first ``batch_transitions`` are the batch and the rest are dropped.
+  first ``batch_transitions`` are the batch and the rest are dropped. So the
+  one episode the cut falls in keeps its *last* steps, those nearest its
+  reward.
 
 So every transition of a batch comes from the policy being updated (no policy
 lag, unlike :class:`~sketchrl.training.sampler.LockstepSampler`, whose long
@@ -57,6 +61,16 @@ def concat_obs(parts: list[ObsBatch]) -> ObsBatch:
     return ObsBatch(task, symbol, active_indices=torch.cat([pad(p.active_indices) for p in parts]),
                     active_values=torch.cat([pad(p.active_values) for p in parts]),
                     active_counts=torch.cat([p.active_counts for p in parts]))
+
+
+def last_step_first(lengths: np.ndarray) -> np.ndarray:
+    """The order that lists consecutive segments of ``lengths`` each backwards: [0, 1, 2 | 3, 4] -> [2, 1, 0, 4, 3]."""
+    lengths = np.asarray(lengths, np.int64)
+    ends = np.cumsum(lengths)
+    segment = np.repeat(np.arange(lengths.shape[0]), lengths)
+    index = np.arange(int(ends[-1]) if lengths.shape[0] else 0, dtype=np.int64)
+    starts = ends - lengths
+    return starts[segment] + ends[segment] - 1 - index
 
 
 class EpisodeSampler:
@@ -163,6 +177,8 @@ class EpisodeSampler:
             returns = np.empty(total, np.float32)
             reward_sum = np.empty(self.n, np.float64)
             gather_episodes(envs, starts, ends, self.cap, self.rew_buf, self.gamma, slots, cols, returns, reward_sum)
+            last_first = last_step_first(ends + 1)
+            slots, cols, returns = slots[last_first], cols[last_first], returns[last_first]
             chosen = np.flatnonzero(~self.forced_buf[slots, cols])[:need]
             need -= chosen.shape[0]
             s, c = slots[chosen], cols[chosen]

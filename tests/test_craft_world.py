@@ -94,6 +94,34 @@ def test_station_checks_inputs_held_at_the_moment_of_use():
     assert inv(w) == {"shears": 1}
 
 
+def test_station_use_in_turn_chains_recipes_as_the_authors_world(tmp_path):
+    """``[rules] station_use = "in-turn"``: wood + iron at the workbench gives a stick, then shears, in one USE."""
+    text = builtin_world_path("craft").read_text()
+    path = tmp_path / "craft_in_turn.toml"
+    path.write_text(text + '\n[rules]\nstation_use = "in-turn"\n')
+    w = make_world("craft", 1, str(path))
+    assert w.tables.station_use == "in-turn"
+    t = w.tables
+    w.grid[:] = 0
+    w.grid[:, 0, :] = w.grid[:, -1, :] = w.grid[:, :, 0] = w.grid[:, :, -1] = t.border
+    w.px[:], w.py[:], w.facing[:] = 4, 4, DOWN
+    w.inventory[:] = 0
+    w.grid[0, 4, 3] = t.slot("workbench")
+    w.inventory[0, t.slot("wood")] = 1
+    w.inventory[0, t.slot("iron")] = 1
+    w.refresh()
+    act(w, USE)
+    assert inv(w) == {"shears": 1}
+    # each recipe still once per USE: two wood give one stick, the second wood stays
+    w.inventory[0, :] = 0
+    w.inventory[0, t.slot("wood")] = 2
+    act(w, USE)
+    assert inv(w) == {"wood": 1, "stick": 1}
+    path.write_text(text + '\n[rules]\nstation_use = "chained"\n')
+    with pytest.raises(WorldFileError, match="rules.station_use"):
+        make_world("craft", 1, str(path))
+
+
 def test_station_with_missing_inputs_does_nothing():
     w = blank()
     put(w, 4, 3, "factory")

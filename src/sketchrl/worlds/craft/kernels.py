@@ -82,6 +82,9 @@ class Rules(NamedTuple):
     rec_in_count: np.ndarray
     clear_tools: np.ndarray
     tool_consumed: np.ndarray
+    #: ``[rules] station_use = "in-turn"``: a USE applies a station's recipes one after another, each to the
+    #: inventory the one before left (the authors' world), not each to what was held before the USE
+    station_in_turn: bool
     treasure_surround: np.ndarray
     place_kind: np.ndarray
     place_count: np.ndarray
@@ -293,7 +296,7 @@ def reset_kernel(mask, tasks, states, st, rules):
     """Regenerate the copies in ``mask`` for ``tasks`` (a :class:`CraftState`, the :class:`Rules`)."""
     grid, px, py, facing, inv, ver, objx, objy, nobj = st
     (is_primitive, station_recipes, station_nrec, rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools,
-     tool_consumed, treasure_surround, place_kind, place_count, task_treasure, border, start_facing,
+     tool_consumed, _, treasure_surround, place_kind, place_count, task_treasure, border, start_facing,
      treasure_row) = rules
     n, width, height = grid.shape
     for i in nb.prange(n):
@@ -379,12 +382,13 @@ def _empty_cell(i, x, y, grid, objx, objy, nobj):
 
 @batched
 def step_kernel(actions, acting, grid, px, py, facing, inv, ver, objx, objy, nobj, is_primitive, station_recipes,
-                station_nrec, rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed):
+                station_nrec, rec_output, rec_nin, rec_in_kind, rec_in_count, clear_tools, tool_consumed,
+                station_in_turn):
     """Apply actions where ``acting``; returns the number of acting copies with an invalid action.
 
     ``ver[i]`` is bumped whenever copy i's grid or inventory changes (cached features go stale).
     Actions ``0 .. USE - 1`` are the moves, ``USE`` acts on the faced cell. Arguments: a
-    :class:`CraftState` and the first nine fields of :class:`Rules`, splatted.
+    :class:`CraftState` and the first ten fields of :class:`Rules`, splatted.
     """
     n, width, height = grid.shape
     bad = 0
@@ -417,9 +421,12 @@ def step_kernel(actions, acting, grid, px, py, facing, inv, ver, objx, objy, nob
             _empty_cell(i, x, y, grid, objx, objy, nobj)
             ver[i] += 1
         elif station_nrec[k] > 0:
-            # which recipes' inputs are held at the moment of USE
+            # which recipes' inputs are held at the moment of USE (in turn: all, each checked when reached)
             ready = np.int64(0)
             for j in range(station_nrec[k]):
+                if station_in_turn:
+                    ready |= np.int64(1) << np.int64(j)
+                    continue
                 r = station_recipes[k, j]
                 ok = True
                 for m in range(rec_nin[r]):

@@ -81,6 +81,9 @@ class CraftTables:
     glyphs: tuple[str, ...]
     colours: np.ndarray
     windows: FeatureWindows
+    #: ``[rules] station_use``: "held" (each recipe of a station applies to what was held before the USE)
+    #: or "in-turn" (one after another in file order, each to what the one before left: the authors')
+    station_use: str = "held"
 
     # --- derived arrays for the kernels ---------------------------------
     @property
@@ -145,6 +148,7 @@ class CraftTables:
             "rec_in_count": rec_in_count,
             "clear_tools": clear_tools,
             "tool_consumed": tool_consumed,
+            "station_in_turn": self.station_use == "in-turn",
             "treasure_surround": treasure_surround,
             "place_kind": np.array([k for k, _ in self.place] or [0], np.int32)[: len(self.place)],
             "place_count": np.array([c for _, c in self.place] or [0], np.int32)[: len(self.place)],
@@ -217,7 +221,22 @@ def load_craft_tables(spec: WorldSpec) -> CraftTables:
         start_facing=gen.start_facing, treasures=gen.treasures, treasure_row=gen.treasure_row,
         place=gen.place, task_goal=task_goal, task_treasure=task_treasure, symbol_meaning=tuple(meaning),
         glyphs=tuple(glyphs), colours=colours, windows=_load_windows(data, path, gen.width, gen.height),
+        station_use=_load_station_use(data, path),
     )
+
+
+#: ``[rules] station_use`` values (optional; the first is the default)
+STATION_USE = ("held", "in-turn")
+
+
+def _load_station_use(data: dict[str, Any], path: Path) -> str:
+    rules = data.get("rules", {})
+    if not isinstance(rules, dict):
+        raise WorldFileError(path, "rules", f"expected a table, got {type(rules).__name__}")
+    value = rules.get("station_use", STATION_USE[0])
+    if value not in STATION_USE:
+        raise WorldFileError(path, "rules.station_use", f"must be one of {', '.join(STATION_USE)}, got {value!r}")
+    return value
 
 
 Recipe = tuple[int, int, tuple[tuple[int, int], ...]]

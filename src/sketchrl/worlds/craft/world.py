@@ -51,7 +51,9 @@ Actions: DOWN, UP, LEFT, RIGHT, USE. A move always turns the agent and moves
 it only into an empty cell. USE acts on the faced cell: a primitive is picked
 up; at a station every recipe of that station whose inputs are held at the
 moment of USE is applied once, in file order (if recipes of one station share
-an input, the earlier one gets it); facing a kind a held tool clears empties
+an input, the earlier one gets it; with ``[rules] station_use = "in-turn"``,
+as the authors' world, each recipe is checked against what the earlier ones
+left, so wood + iron at the workbench gives a stick and then shears); facing a kind a held tool clears empties
 the cell (and uses the tool up if it is consumed); anything else does nothing.
 Everything - kinds, recipes, tools, generation - comes from the world file
 (``craft.toml``), read by :mod:`sketchrl.worlds.craft.tables`.
@@ -141,7 +143,7 @@ class CraftWorld(World):
         self._sparse = K.SparseCache(self._pooled, self._c_idx, self._c_val, self._c_n, self._c_key, self._c_stamp)
         # the reset kernel takes plain tuples, the per-step ones the fields splatted (see kernels)
         self._reset_args = (tuple(self._state), tuple(self._rules))
-        self._step_args = (*self._state, *self._rules[:9])
+        self._step_args = (*self._state, *self._rules[:10])
         self._dense_args = (*self._state, *self._layout, *self._dense)
         self._scratch_args = (*self._state, *self._layout, *self._scratch)
         self._active_args = (*self._state, *self._layout, *self._sparse)

@@ -53,8 +53,9 @@ up; at a station every recipe of that station whose inputs are held at the
 moment of USE is applied once, in file order (if recipes of one station share
 an input, the earlier one gets it; with ``[rules] station_use = "in-turn"``,
 as the authors' world, each recipe is checked against what the earlier ones
-left, so wood + iron at the workbench gives a stick and then shears); facing a kind a held tool clears empties
-the cell (and uses the tool up if it is consumed); anything else does nothing.
+left, so wood + iron at the workbench gives a stick and then shears); facing
+a kind a held tool clears empties the cell (and uses the tool up if it is
+consumed); anything else does nothing.
 Everything - kinds, recipes, tools, generation - comes from the world file
 (``craft.toml``), read by :mod:`sketchrl.worlds.craft.tables`.
 

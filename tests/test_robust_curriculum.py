@@ -121,12 +121,19 @@ def test_there_are_committed_runs_to_replay():
 
 
 def test_committed_runs_name_world_files_inside_the_repository():
-    """A summary's world file must travel with the repository (an absolute path exists only where it was made)."""
+    """A summary's world file must travel with the repository (an absolute path exists only where it was made):
+    a path inside it, or the name of a variant the package ships."""
+    from sketchrl.worlds.registry import world_entry
+
     root = PAPER_RUNS.parents[1]
     for config_path in sorted(root.glob("benchmarks/**/config.json")):
-        world_file = json.loads(config_path.read_text()).get("world_file")
+        config = json.loads(config_path.read_text())
+        world_file = config.get("world_file")
         if world_file:
             assert not Path(world_file).is_absolute(), f"{config_path}: world_file {world_file}"
+            if "/" not in world_file and not world_file.endswith(".toml"):
+                assert world_file in world_entry(config["world"]).shipped_variants(), f"{config_path}: {world_file}"
+                continue
             assert (root / world_file).is_file(), f"{config_path}: world_file {world_file} is not in the repository"
 
 

@@ -13,9 +13,9 @@ from sketchrl.worlds.craft.world import CraftWorld
 DOWN, UP, LEFT, RIGHT, USE, STOP = range(6)
 
 
-def blank(n: int = 1) -> CraftWorld:
+def blank(n: int = 1, world_file: str | None = None) -> CraftWorld:
     """A world whose copies are an empty bordered grid, agent at (4, 4) facing DOWN."""
-    w = make_world("craft", n)
+    w = make_world("craft", n, world_file)
     t = w.tables
     w.grid[:] = 0
     w.grid[:, 0, :] = w.grid[:, -1, :] = w.grid[:, :, 0] = w.grid[:, :, -1] = t.border
@@ -99,17 +99,12 @@ def test_station_use_in_turn_chains_recipes_as_the_authors_world(tmp_path):
     text = builtin_world_path("craft").read_text()
     path = tmp_path / "craft_in_turn.toml"
     path.write_text(text + '\n[rules]\nstation_use = "in-turn"\n')
-    w = make_world("craft", 1, str(path))
+    w = blank(world_file=str(path))
     assert w.tables.station_use == "in-turn"
     t = w.tables
-    w.grid[:] = 0
-    w.grid[:, 0, :] = w.grid[:, -1, :] = w.grid[:, :, 0] = w.grid[:, :, -1] = t.border
-    w.px[:], w.py[:], w.facing[:] = 4, 4, DOWN
-    w.inventory[:] = 0
-    w.grid[0, 4, 3] = t.slot("workbench")
     w.inventory[0, t.slot("wood")] = 1
     w.inventory[0, t.slot("iron")] = 1
-    w.refresh()
+    put(w, 4, 3, "workbench")
     act(w, USE)
     assert inv(w) == {"shears": 1}
     # each recipe still once per USE: two wood give one stick, the second wood stays

@@ -131,8 +131,7 @@ def test_committed_runs_name_world_files_inside_the_repository():
         world_file = config.get("world_file")
         if world_file:
             assert not Path(world_file).is_absolute(), f"{config_path}: world_file {world_file}"
-            if "/" not in world_file and not world_file.endswith(".toml"):
-                assert world_file in world_entry(config["world"]).shipped_variants(), f"{config_path}: {world_file}"
+            if world_file in world_entry(config["world"]).shipped_variants():
                 continue
             assert (root / world_file).is_file(), f"{config_path}: world_file {world_file} is not in the repository"
 

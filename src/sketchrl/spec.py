@@ -142,6 +142,15 @@ def require(table: Mapping[str, Any], key: str, kind: type | tuple[type, ...], p
     return value
 
 
+def optional_choice(table: Mapping[str, Any], key: str, choices: Sequence[str], path: Path, where: str) -> str:
+    """``table[key]`` if present (else ``choices[0]``, the default), checked to be one of ``choices``."""
+    value = table.get(key, choices[0])
+    if value not in choices:
+        full = f"{where}.{key}" if where else key
+        raise WorldFileError(path, full, f"expected one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
 def _kind_name(kind: type | tuple[type, ...]) -> str:
     kinds = kind if isinstance(kind, tuple) else (kind,)
     return " or ".join(k.__name__ for k in kinds)

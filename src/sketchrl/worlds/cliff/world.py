@@ -132,7 +132,7 @@ if not os.environ.get("DISPLAY"):
 import mujoco  # noqa: E402
 from mujoco import rollout as mj_rollout  # noqa: E402
 
-from sketchrl.spec import WorldFileError, WorldSpec, require
+from sketchrl.spec import WorldFileError, WorldSpec, optional_choice, require
 from sketchrl.worlds.base import World
 from sketchrl.worlds.cliff import path as cliff_path
 from sketchrl.worlds.cliff.model import INTEGRATORS, box_name, cliff_xml
@@ -219,15 +219,9 @@ class CliffSettings:
         self.start_speed = float(value)
         #: how far the progress part may count, one of :data:`PROGRESS_CAPS` (default ``none``: the whole
         #: path); ``segment``: the arc length counts up to the end of the segment the sketch pointer is on
-        self.progress_cap = table.get("progress_cap", "none")
-        if self.progress_cap not in PROGRESS_CAPS:
-            raise WorldFileError(path, "cliff.progress_cap",
-                                 f"expected one of {', '.join(PROGRESS_CAPS)}, got {self.progress_cap!r}")
+        self.progress_cap = optional_choice(table, "progress_cap", PROGRESS_CAPS, path, "cliff")
         #: which features the policies read, one of :data:`FEATURE_SETS` (default ``path``)
-        self.features = table.get("features", "path")
-        if self.features not in FEATURE_SETS:
-            raise WorldFileError(path, "cliff.features",
-                                 f"expected one of {', '.join(FEATURE_SETS)}, got {self.features!r}")
+        self.features = optional_choice(table, "features", FEATURE_SETS, path, "cliff")
         #: the ``terrain`` set's rays: how many (evenly spaced, the first pointing east) and their range (m)
         self.terrain_rays = table.get("terrain_rays", 8)
         if isinstance(self.terrain_rays, bool) or not isinstance(self.terrain_rays, int) or self.terrain_rays < 1:
@@ -237,10 +231,7 @@ class CliffSettings:
             raise WorldFileError(path, "cliff.terrain_range", f"expected a number > 0, got {value!r}")
         self.terrain_range = float(value)
         #: how the copies are stepped, one of :data:`STEPPERS` (default ``rollout``)
-        self.stepper = table.get("stepper", "rollout")
-        if self.stepper not in STEPPERS:
-            raise WorldFileError(path, "cliff.stepper",
-                                 f"expected one of {', '.join(STEPPERS)}, got {self.stepper!r}")
+        self.stepper = optional_choice(table, "stepper", STEPPERS, path, "cliff")
         self.integrator = require(table, "integrator", str, path, "cliff")
         if self.integrator not in INTEGRATORS:
             raise WorldFileError(path, "cliff.integrator",

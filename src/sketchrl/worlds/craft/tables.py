@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sketchrl.spec import WorldFileError, WorldSpec, require
+from sketchrl.spec import WorldFileError, WorldSpec, optional_choice, require
 
 #: the world's own actions, in action-index order (STOP comes after them)
 ACTION_NAMES = ("DOWN", "UP", "LEFT", "RIGHT", "USE")
@@ -233,10 +233,7 @@ def _load_station_use(data: dict[str, Any], path: Path) -> str:
     rules = data.get("rules", {})
     if not isinstance(rules, dict):
         raise WorldFileError(path, "rules", f"expected a table, got {type(rules).__name__}")
-    value = rules.get("station_use", STATION_USE[0])
-    if value not in STATION_USE:
-        raise WorldFileError(path, "rules.station_use", f"must be one of {', '.join(STATION_USE)}, got {value!r}")
-    return value
+    return optional_choice(rules, "station_use", STATION_USE, path, "rules")
 
 
 Recipe = tuple[int, int, tuple[tuple[int, int], ...]]

@@ -103,7 +103,7 @@ from typing import Any
 
 import numpy as np
 
-from sketchrl.spec import WorldFileError, WorldSpec, require
+from sketchrl.spec import WorldFileError, WorldSpec, optional_choice, require
 from sketchrl.worlds.base import World
 from sketchrl.worlds.maze.kernels import (
     FEATURE_FIELDS,
@@ -185,14 +185,6 @@ def _probability(table: Mapping[str, Any], key: str, path, where: str) -> float:
     return value
 
 
-def _choice(table: Mapping[str, Any], key: str, choices: tuple[str, ...], path) -> str:
-    """An optional ``[maze]`` key that names one of ``choices`` (the first is the default)."""
-    value = table.get(key, choices[0])
-    if value not in choices:
-        raise WorldFileError(path, f"maze.{key}", f"must be one of {', '.join(choices)}, got {value!r}")
-    return value
-
-
 def load_maze_config(spec: WorldSpec) -> MazeConfig:
     """Read and check the maze tables of ``spec``; errors name the file and key."""
     path, where = spec.path, "maze"
@@ -239,9 +231,9 @@ def load_maze_config(spec: WorldSpec) -> MazeConfig:
     radius = float(require(table, "sensor_radius", (int, float), path, where))
     if not radius > 0:
         raise WorldFileError(path, "maze.sensor_radius", f"must be > 0, got {radius}")
-    doorway_sensing = _choice(table, "doorway_sensing", DOORWAY_SENSING, path)
-    extra_door_rooms = _choice(table, "extra_door_rooms", EXTRA_DOOR_ROOMS, path)
-    shared_key_cell = _choice(table, "shared_key_cell", SHARED_KEY_CELL, path)
+    doorway_sensing = optional_choice(table, "doorway_sensing", DOORWAY_SENSING, path, where)
+    extra_door_rooms = optional_choice(table, "extra_door_rooms", EXTRA_DOOR_ROOMS, path, where)
+    shared_key_cell = optional_choice(table, "shared_key_cell", SHARED_KEY_CELL, path, where)
     glyphs, colours = _load_render(spec)
     return MazeConfig(
         room_size=room_size,

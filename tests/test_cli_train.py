@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from PIL import Image
@@ -59,6 +60,27 @@ def test_resume_continues_a_finished_run_only_with_more_episodes(craft_run, caps
     assert after[: len(before)] == before and after[-1]["episodes"] >= 300
     assert main(["train", "--resume", str(craft_run), "--hidden", "64"]) == 2
     assert "cannot change on --resume" in capsys.readouterr().err
+
+
+def test_fork_continues_a_run_under_another_world_file(craft_run, tmp_path, capsys):
+    import sketchrl.worlds.craft as craft_pkg
+
+    capped = tmp_path / "capped.toml"
+    text = (Path(craft_pkg.__file__).parent / "craft.toml").read_text()
+    capped.write_text(text.replace('name = "craft"', 'name = "craft"\nmax_subtask_steps = 5', 1))
+    source_rows = runs.read_metrics(craft_run)
+    out = tmp_path / "fork"
+    assert main(["train", "--fork", str(craft_run), "--world-file", str(capped), "--out", str(out),
+                 "--episodes", str(source_rows[-1]["episodes"] + 100), "--progress", "false"]) == 0
+    assert f"round {len(source_rows)} of {craft_run}" in capsys.readouterr().out
+    rows = runs.read_metrics(out)
+    assert rows[: len(source_rows)] == source_rows and len(rows) > len(source_rows)
+    assert json.loads((out / runs.FORK).read_text())["round"] == len(source_rows)
+    assert (out / runs.WORLD).read_text() == capped.read_text() and runs.read_metrics(craft_run) == source_rows
+    assert main(["train", "--fork", str(craft_run), "--out", str(tmp_path / "other")]) == 2
+    assert "--fork RUN needs --out (the new folder) and --world-file" in capsys.readouterr().err
+    assert main(["train", "--fork", str(craft_run), "--world-file", str(capped), "--out", str(out)]) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args, message", [

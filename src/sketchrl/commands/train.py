@@ -15,6 +15,8 @@ examples:
   sketchrl train --world maze --agent joint --seed 1
   sketchrl train --resume runs/quick --episodes 3000000               (continue, with a bigger budget)
   sketchrl train --world craft --progress lines > train.log           (one line per round)
+  sketchrl train --fork runs/walk --world-file stop_penalty.toml --out runs/walk-fork
+                                                  (continue a run's checkpoint under another world file)
 
 Defaults are the paper's settings (docs/paper.md section 6). Progress: a bar on a
 terminal, one line per curriculum round otherwise (--progress auto|bar|lines|off).
@@ -30,9 +32,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--resume", metavar="RUN",
                      help="continue this run folder from its last checkpoint (only --episodes, "
                           "--progress, --tensorboard, --threads may change)")
+    out.add_argument("--fork", metavar="RUN",
+                     help="a new run folder (--out) that continues RUN's last checkpoint (weights, optimiser, "
+                          "curriculum, counters, metrics so far) under another --world-file: a change of reward "
+                          "or caps at a chosen point of training (fork.json records it)")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.fork:
+        return _fork(args)
     try:
         if args.resume:
             if args.out:
@@ -77,6 +85,27 @@ def run(args: argparse.Namespace) -> int:
         print(f"run folder: {t.run_dir}", flush=True)
         t.train()
     except (ValueError, FileNotFoundError, FileExistsError, UnknownTaskError, NonFiniteError) as e:
+        return fail("train", e)
+    print(tr.summary(t))
+    return 0
+
+
+def _fork(args: argparse.Namespace) -> int:
+    try:
+        if args.resume:
+            raise ValueError("--fork and --resume exclude each other (--resume the fork's own folder later)")
+        if not args.out or not args.world_file:
+            raise ValueError("--fork RUN needs --out (the new folder) and --world-file (the world it continues in)")
+        overrides = {k: v for k, v in overrides_from_args(args).items() if k != "world_file"}
+        print(f"forking {args.fork} into {args.out} (loading torch and the world's kernels first)", flush=True)
+        from sketchrl.training import trainer as tr
+
+        t = tr.fork(args.fork, args.out, args.world_file, overrides)
+        print(f"run folder: {t.run_dir} (round {t.round} of {args.fork}, {t.episodes} episodes, "
+              f"on to {t.config.episodes} under {args.world_file})", flush=True)
+        t.train()
+    except (ValueError, FileNotFoundError, FileExistsError, KeyError, FloatingPointError) as e:
+        # KeyError: an unknown task (spec.UnknownTaskError); FloatingPointError: learner.NonFiniteError
         return fail("train", e)
     print(tr.summary(t))
     return 0

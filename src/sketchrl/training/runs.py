@@ -46,6 +46,11 @@ A run is one folder ``runs/<world>__<agent>__<seed>__<YYYYmmdd-HHMMSS>/`` (or
     ``--resume`` refuses a world file that has changed since
     (:func:`check_world_unchanged`), and ``--world-file RUN/world.toml``
     starts a new run on the same world;
+``fork.json``
+    only in a run made by ``sketchrl train --fork``: ``{"source": RUN,
+    "round": k, "episodes": ..., "world_file_before": ..., "world_file":
+    ...}``; rows 1..k of ``metrics.jsonl`` are the source run's
+    (:func:`write_fork`);
 ``machine.json``
     ``{"starts": [{"episodes": 0, "started": "2026-12-22T12:00:00+00:00",
     "cpu": ..., "cpu_capability": "AVX2", "torch": "2.13.0", ...}, ...]}``:
@@ -92,10 +97,12 @@ LOG = "train.log"
 WORLD = "world.toml"
 #: the CPU and library builds of each start and resume (:mod:`sketchrl.training.machine`)
 MACHINE = "machine.json"
+#: how a fork began (:func:`write_fork`): the run and round it continued, and the world files before and after
+FORK = "fork.json"
 #: what a new run writes before its first checkpoint (a folder holding only these died in its first round)
 STARTED_FILES = (CONFIG, METRICS, TENSORBOARD, LOG, WORLD, MACHINE)
 #: the small files that summarise a run in a repository (no checkpoint, no TensorBoard events)
-SUMMARY_FILES = (CONFIG, METRICS, EVAL, MACHINE)
+SUMMARY_FILES = (CONFIG, METRICS, EVAL, MACHINE, FORK)
 
 #: version of the checkpoint layout; a checkpoint of another format is refused
 CHECKPOINT_FORMAT = 1
@@ -276,6 +283,11 @@ def _read_json(path: Path) -> Any:
 def write_world_copy(run_dir: Path | str, world_file: Path | str) -> None:
     """Keep the exact text of the world file a new run starts with, atomically."""
     _write_atomically(Path(run_dir) / WORLD, Path(world_file).read_text())
+
+
+def write_fork(run_dir: Path | str, record: Mapping[str, Any]) -> None:
+    """Record where a fork began (``fork.json``), atomically."""
+    _write_atomically(Path(run_dir) / FORK, json.dumps(dict(record), indent=2) + "\n")
 
 
 def check_world_unchanged(run_dir: Path | str, world_file: Path | str) -> None:

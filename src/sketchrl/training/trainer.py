@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -577,6 +578,53 @@ def resume(run_dir: Path | str, overrides: dict[str, Any] | None = None) -> Trai
     if overrides and "episodes" in overrides:
         save_config(config, Path(run_dir))
     trainer.train()
+    return trainer
+
+
+#: what a fork copies from its source run (those present); rows of metrics beyond the checkpoint are dropped on start
+FORK_COPIES = (runs.CHECKPOINT, runs.METRICS, runs.LOG, runs.MACHINE)
+
+
+def fork(source: Path | str, out: Path | str, world_file: str, overrides: dict[str, Any] | None = None) -> Trainer:
+    """A new run folder ``out`` that continues ``source`` from its last checkpoint under ``world_file``.
+
+    Everything of the source carries over: weights, optimiser, curriculum,
+    random streams, counters, and the metrics rows the checkpoint covers, so
+    the fork's first rows are the source's and only the world changes from the
+    next round on. This is the way to change a reward or a cap at a chosen
+    point of training (for the cliff, ``failed_stop_reward`` once the ant
+    walks), which ``--resume`` refuses by design (:func:`runs.check_world_unchanged`)
+    and ``--init-from`` does only with a fresh optimiser and curriculum.
+    ``overrides``: the fields ``--resume`` may change. The world file must be
+    of the same world, with the run's tasks and feature layout.
+    """
+    source, out = Path(source), Path(out)
+    config = load_run_config(source, overrides)
+    if config.trains_options:
+        raise ValueError(f"--fork {source}: the options trainer (--oc-variant authors) cannot be forked")
+    if not (source / runs.CHECKPOINT).is_file():
+        raise CheckpointError(f"--fork {source}: no checkpoint (the run has not finished a round yet?)")
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out}: the run folder exists and is not empty")
+    before = config.world_file
+    config = dataclasses.replace(config, world_file=world_file).validate()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        for name in FORK_COPIES:
+            if (source / name).is_file():
+                shutil.copyfile(source / name, out / name)
+        save_config(config, out)
+        try:
+            trainer = Trainer(config, out, resume=True)
+        except CheckpointError as e:
+            raise ValueError(f"--fork {source} --world-file {world_file}: the source's checkpoint does not fit "
+                             f"this world file (its tasks or features differ?): {e}") from None
+    except BaseException:
+        shutil.rmtree(out)  # no half fork: the folder was empty before
+        raise
+    runs.write_world_copy(out, trainer.env.spec.path)
+    runs.write_fork(out, {"source": str(source), "round": trainer.round, "episodes": trainer.episodes,
+                          "world_file_before": before, "world_file": world_file})
     return trainer
 
 

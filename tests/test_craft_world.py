@@ -39,7 +39,8 @@ def inv(w: CraftWorld, i: int = 0) -> dict[str, int]:
     return w.inventory_of(i)
 
 
-def reference_features(w: CraftWorld, i: int, view: int = 5, big: int = 25, pool: int = 5) -> np.ndarray:
+def reference_features(w: CraftWorld, i: int, view: int = 5, big: int = 25, pool: int = 5,
+                       constant: float = 1.0) -> np.ndarray:
     """docs/paper.md section 3 features written the slow, obvious way (windows of the built-in file by default)."""
     s, (width, height) = w.num_slots, w.grid.shape[1:]
     g, px, py = w.grid[i], int(w.px[i]), int(w.py[i])
@@ -58,7 +59,7 @@ def reference_features(w: CraftWorld, i: int, view: int = 5, big: int = 25, pool
     blocks = big // pool
     pooled = window(big).reshape(blocks, pool, blocks, pool, s).max(axis=(1, 3))
     facing = np.eye(4, dtype=np.float32)[int(w.facing[i])]
-    return np.concatenate([small.ravel(), pooled.ravel(), w.inventory[i].astype(np.float32), facing, [1.0]])
+    return np.concatenate([small.ravel(), pooled.ravel(), w.inventory[i].astype(np.float32), facing, [constant]])
 
 
 # --- USE ----------------------------------------------------------------------
@@ -114,6 +115,22 @@ def test_station_use_in_turn_chains_recipes_as_the_authors_world(tmp_path):
     assert inv(w) == {"wood": 1, "stick": 1}
     path.write_text(text + '\n[rules]\nstation_use = "chained"\n')
     with pytest.raises(WorldFileError, match="rules.station_use"):
+        make_world("craft", 1, str(path))
+
+
+def test_authors_variant_is_the_default_world_with_their_two_rules():
+    """``--world-file authors``: the built-in file plus in-turn station use and a last feature of 0, nothing else."""
+    ours, theirs = make_world("craft", 1), make_world("craft", 1, "authors")
+    assert theirs.tables.station_use == "in-turn" and theirs.tables.windows.constant == 0.0
+    assert ours.tables.station_use == "held" and ours.tables.windows.constant == 1.0
+    assert theirs.spec.task_names == ours.spec.task_names and theirs.feature_size == ours.feature_size
+    assert theirs.tables.recipes == ours.tables.recipes and theirs.tables.kind_names == ours.tables.kind_names
+
+
+@pytest.mark.parametrize("value", ['"zero"', "true", "nan"])
+def test_bad_constant_feature_names_the_key(tmp_path, value):
+    path = _bad_file(tmp_path, "pool = 5\n", f"pool = 5\nconstant = {value}\n")
+    with pytest.raises(WorldFileError, match=r"\[features\.constant\] the last feature's value must be a finite number"):
         make_world("craft", 1, str(path))
 
 
@@ -208,8 +225,11 @@ def test_feature_layout_known_answers():
     assert np.array_equal(f, reference_features(w, 0))
 
 
-def test_features_match_reference_and_sparse_scatter_along_random_play():
-    env = make_sketch_env("craft", 6)
+@pytest.mark.parametrize(("world_file", "constant"), [(None, 1.0), ("authors", 0.0)])
+def test_features_match_reference_and_sparse_scatter_along_random_play(world_file, constant):
+    """The dense and sparse features against the slow reference; the authors' world's last feature is 0
+    (its sparse list keeps that entry, with value 0, so the facing entry stays second from last)."""
+    env = make_sketch_env("craft", 6, world_file=world_file)
     env.reset(seed=3)
     w = env.world
     rng = np.random.default_rng(0)
@@ -223,7 +243,7 @@ def test_features_match_reference_and_sparse_scatter_along_random_play():
         w.write_features(tracked)
         w.write_active(idx, val, cnt)
         for i in range(6):
-            ref = reference_features(w, i)
+            ref = reference_features(w, i, constant=constant)
             assert np.array_equal(tracked[i], ref)
             k = cnt[i]
             assert np.all(np.diff(idx[i, :k]) > 0) and not idx[i, k:].any() and not val[i, k:].any()
@@ -235,7 +255,7 @@ def test_features_match_reference_and_sparse_scatter_along_random_play():
     w.write_features(part, rows)
     assert np.array_equal(part, tracked[rows])
     w.write_active(idx[:2], val[:2], cnt[:2], rows)
-    assert cnt[0] == np.count_nonzero(tracked[4]) <= w.max_active
+    assert cnt[0] == np.count_nonzero(tracked[4]) + (constant == 0) <= w.max_active
 
 
 # --- generation -------------------------------------------------------------------

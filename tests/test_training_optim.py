@@ -74,16 +74,16 @@ def _no_torch_ops(monkeypatch):
         yield
 
 
-@pytest.mark.parametrize("initial", [0.0, 1.0])
-def test_fused_kernels_equal_the_torch_ops(initial, monkeypatch):
+@pytest.mark.parametrize(("initial", "eps", "eps_root"), [(0.0, 1e-6, 0.0), (1.0, 1e-6, 0.0), (1.0, 0.0, 1e-10)])
+def test_fused_kernels_equal_the_torch_ops(initial, eps, eps_root, monkeypatch):
     """Sparse steps leave rows behind for several steps; then the same weight gets dense gradients (catch-up)."""
     g = torch.Generator().manual_seed(3)
     shapes = [(40, 16), (7, 5), (9,), (12, 1)]
     init = [torch.randn(*s, generator=g) for s in shapes]
     pa = [torch.nn.Parameter(x.clone()) for x in init]
     pb = [torch.nn.Parameter(x.clone()) for x in init]
-    fused = LazyRMSprop(pa, lr=0.01, alpha=0.9, eps=1e-6, initial=initial)
-    plain = LazyRMSprop(pb, lr=0.01, alpha=0.9, eps=1e-6, initial=initial, fused=False)
+    fused = LazyRMSprop(pa, lr=0.01, alpha=0.9, eps=eps, initial=initial, eps_root=eps_root)
+    plain = LazyRMSprop(pb, lr=0.01, alpha=0.9, eps=eps, initial=initial, fused=False, eps_root=eps_root)
     assert fused.fused and not plain.fused
     for t in range(10):
         grads = []

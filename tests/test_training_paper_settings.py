@@ -26,6 +26,24 @@ def test_rmsprop_warm_up_starts_the_average_at_initial():
     assert abs(float(p.detach()[1]) + 2.0) == pytest.approx(0.1 * 0.001 / math.sqrt(0.9), rel=1e-3)
 
 
+@pytest.mark.parametrize("fused", [True, False])
+def test_rmsprop_tensorflow_epsilon_goes_under_the_root(fused):
+    """TensorFlow's ``lr g / sqrt(v + 1e-10)``: after an update with no gradient a row's average has
+    decayed towards 0, and a gradient of 1e-6 then moves it by ~lr / sqrt(0.1 + 1e-10 / g^2) (0.30 lr),
+    where 1e-5 added to the root gives 0.24 lr."""
+    w = torch.nn.Parameter(torch.zeros(2, 1))
+    opt = LazyRMSprop([w], lr=0.1, alpha=0.9, eps=0.0, eps_root=1e-10, initial=0.0, fused=fused)
+    g = torch.tensor([[1e-6], [0.0]])
+    w.grad = g.clone()
+    opt.step()
+    v = 0.1 * g**2
+    torch.testing.assert_close(w.detach(), -0.1 * g / (v + 1e-10).sqrt(), rtol=1e-5, atol=0)
+    assert float(w.detach()[0]) == pytest.approx(-0.1 * 1e-6 / math.sqrt(0.1e-12 + 1e-10), rel=1e-4)
+    assert float(w.detach()[1]) == 0.0  # a zero gradient under a zero average: no 0 / 0
+    with pytest.raises(ValueError, match="not both 0"):
+        LazyRMSprop([torch.nn.Parameter(torch.zeros(2))], eps=0.0, eps_root=0.0)
+
+
 def test_rmsprop_rejects_a_negative_initial_average():
     with pytest.raises(ValueError, match="initial"):
         LazyRMSprop([torch.nn.Parameter(torch.zeros(2))], initial=-1.0)

@@ -111,7 +111,8 @@ class TrainConfig:
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
     lr: float = _f(0.001, "RMSProp step size")
     rmsprop_alpha: float = _f(0.9, "RMSProp decay of the squared-gradient average")
-    rmsprop_eps: float = _f(1e-5, "RMSProp epsilon, added to sqrt(average) (1e-5: TensorFlow's 1e-10 under the sqrt, as the authors ran it)")
+    rmsprop_eps: float = _f(1e-5, "RMSProp epsilon, added to sqrt(average) (1e-5: about TensorFlow's 1e-10 under the sqrt, as the authors ran it; exactly theirs: --rmsprop-eps 0 --rmsprop-eps-root 1e-10)")
+    rmsprop_eps_root: float = _f(0.0, "RMSProp epsilon under the square root, sqrt(average + this) (TensorFlow's; the authors' 1e-10)")
     rmsprop_initial: float = _f(1.0, "RMSProp's starting squared-gradient average: 1.0 as the authors' TensorFlow RMSProp (a warm-up: early steps follow the raw gradient, so the first rare successes outweigh the entropy bonus), 0 as torch's")
     entropy_coef: float = _f(0.001, "weight of the entropy bonus in the actor loss")
     entropy_actions: str = _f("all", "all: the entropy bonus spans every action and STOP (the paper's); moves: discrete agents take it over the softmax of the non-STOP actions only, so it no longer pushes P(STOP) towards uniform before any reward (docs/robust.md)", choices=ENTROPY_ACTIONS)
@@ -194,7 +195,10 @@ class TrainConfig:
         need(self.lr > 0, "lr", "must be > 0")
         need(0 < self.gamma <= 1, "gamma", "must be in (0, 1]")
         need(0 <= self.rmsprop_alpha < 1, "rmsprop_alpha", "must be in [0, 1)")
-        need(self.rmsprop_eps > 0, "rmsprop_eps", "must be > 0")
+        need(self.rmsprop_eps >= 0, "rmsprop_eps", "must be >= 0")
+        need(self.rmsprop_eps_root >= 0, "rmsprop_eps_root", "must be >= 0")
+        need(self.rmsprop_eps + self.rmsprop_eps_root > 0, "rmsprop_eps",
+             "must be > 0 unless --rmsprop-eps-root is (both 0 divides by zero)")
         need(self.entropy_coef >= 0, "entropy_coef", "must be >= 0")
         need(self.critic_coef >= 0, "critic_coef", "must be >= 0")
         need(self.grad_clip >= 0, "grad_clip", "must be >= 0")
@@ -380,8 +384,8 @@ HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "world": ("world", "world_file", "tasks", "max_steps", "max_subtask_steps", "num_envs", "sparse"),
     "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init", "joint_sketch_slots",
                         "init_from"),
-    "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_initial", "entropy_coef",
-                  "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
+    "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_eps_root", "rmsprop_initial",
+                  "entropy_coef", "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
                   "ppo_minibatches", "ppo_clip", "sac_batch", "sac_replay", "sac_utd", "sac_start", "sac_tau",
                   "sac_stop_alpha"),
     "curriculum": ("curriculum", "updates_per_round", "l_max_start", "r_good", "weight_floor"),

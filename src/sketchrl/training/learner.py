@@ -62,6 +62,12 @@ from sketchrl.training.sampler import Batch
 LOSS_KEYS = ("actor", "critic", "entropy")
 
 
+def make_rmsprop(params: list[torch.Tensor], config: TrainConfig) -> LazyRMSprop:
+    """The RMSProp of every ``ac`` / Q-learning update, with the config's settings."""
+    return LazyRMSprop(params, lr=config.lr, alpha=config.rmsprop_alpha, eps=config.rmsprop_eps,
+                       initial=config.rmsprop_initial, eps_root=config.rmsprop_eps_root)
+
+
 class NonFiniteError(FloatingPointError):
     """A loss or gradient norm is NaN or infinite; raised before the optimiser step, so no weight changed."""
 
@@ -125,8 +131,7 @@ class Learner:
         if self.mode == "ppo":
             self.optimizer: torch.optim.Optimizer = torch.optim.Adam(self.params, lr=config.lr)
         else:
-            self.optimizer = LazyRMSprop(self.params, lr=config.lr, alpha=config.rmsprop_alpha,
-                                         eps=config.rmsprop_eps, initial=config.rmsprop_initial)
+            self.optimizer = make_rmsprop(self.params, config)
         if config.entropy_actions != "all" and not hasattr(self.head, "move_entropy"):
             raise ValueError(f"config: --entropy-actions {config.entropy_actions} needs a discrete agent "
                              f"(its policy has a STOP logit to leave out); {config.world!r} is {agent.action_kind}")

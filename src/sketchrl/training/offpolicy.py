@@ -34,7 +34,8 @@ from sketchrl.agents.q_automaton import QAutomatonAgent
 from sketchrl.rng import stream_seed
 from sketchrl.threads import pin_threads
 from sketchrl.training.config import TrainConfig
-from sketchrl.training.optim import LazyRMSprop, clip_grad_norm
+from sketchrl.training.learner import make_rmsprop
+from sketchrl.training.optim import clip_grad_norm
 from sketchrl.training.qlearning import (
     QLearning,
     QSettings,
@@ -47,11 +48,6 @@ from sketchrl.training.sampler import Batch
 
 #: the stream key of the replay's sampling generator (with the run seed)
 REPLAY_STREAM = 11
-
-
-def _rmsprop(params: list[torch.Tensor], config: TrainConfig) -> LazyRMSprop:
-    return LazyRMSprop(params, lr=config.lr, alpha=config.rmsprop_alpha, eps=config.rmsprop_eps,
-                       initial=config.rmsprop_initial)
 
 
 class _State:
@@ -76,7 +72,7 @@ class _OffPolicyLearner:
         self.width = max(int(agent.info.max_active), 1)
         settings = QSettings(capacity=config.q_replay, good_capacity=config.q_replay_good, batch=config.q_batch,
                              min_size=config.q_batch, sync_every=config.q_sync)
-        self.q = QLearning(q_module, settings, _rmsprop(list(q_module.parameters()), config),
+        self.q = QLearning(q_module, settings, make_rmsprop(list(q_module.parameters()), config),
                            stream_seed(config.seed, REPLAY_STREAM))
         self.timers = {"learn_forward": 0.0, "learn_backward": 0.0, "learn_step": 0.0}
         agent.epsilon.fill_(self.q.epsilon)
@@ -135,7 +131,7 @@ class OptionCriticLearner(_OffPolicyLearner):
     def __init__(self, agent: OptionCriticAgent, config: TrainConfig):
         super().__init__(agent, config, agent.q)
         self.ac_params = [*agent.policies.parameters(), *agent.beta.parameters()]
-        self.ac_optimizer = _rmsprop(self.ac_params, config)
+        self.ac_optimizer = make_rmsprop(self.ac_params, config)
         self.optimizer = _State({"q": self.q, "ac": self.ac_optimizer})
         self.head = CategoricalStop()
 

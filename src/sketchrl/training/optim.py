@@ -1,7 +1,9 @@
 """RMSProp that updates only the rows a sparse gradient touches, lazily and exactly.
 
 Dense RMSProp (torch's, no momentum, not centred) does, every step,
-``v = alpha v + (1 - alpha) g^2`` and ``p -= lr g / (sqrt(v) + eps)``. A row whose
+``v = alpha v + (1 - alpha) g^2`` and ``p -= lr g / (sqrt(v + eps_root) + eps)``
+(torch: ``eps_root = 0``; TensorFlow: ``eps = 0`` and its epsilon under the root,
+``eps_root``). A row whose
 gradient is zero only decays: ``v = alpha v``, ``p`` unchanged. So for a
 parameter with a sparse (row) gradient it is enough to remember when each row
 was last updated and, when it is touched again k steps later, apply
@@ -10,6 +12,11 @@ untouched rows. The craft agent's first layer (8 x 1076 x 128 weights) sees
 ~15 % of its rows per batch. Parameters with dense gradients get the plain
 dense update. The gradient-norm clip is applied in place
 (:func:`clip_grad_norm`) and handles sparse gradients.
+
+A parameter whose ``grad`` is None is skipped, its average kept (torch's
+behaviour; TensorFlow's dense update would decay it). The agents stack their
+modules and task critics into shared tensors, so every tensor has a gradient
+in every update and the lazy rows give TensorFlow's numbers.
 
 For float32 parameters each parameter's update is one numba kernel working in
 place on the numpy views of ``p``, ``square_avg`` and ``last_step``: the float32
@@ -50,7 +57,7 @@ def _sumsq(x):
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _sparse_step(p, v, last, rows, vals, t, lr, alpha, one_minus_alpha, eps):
+def _sparse_step(p, v, last, rows, vals, t, lr, alpha, one_minus_alpha, eps, eps_root):
     """Rows ``rows`` of (R, C) ``p`` and ``v`` take ``vals``; their pending decay ``alpha^(t - last)`` first.
 
     Returns False, changing nothing, unless ``rows`` is strictly increasing (each row once).
@@ -67,12 +74,12 @@ def _sparse_step(p, v, last, rows, vals, t, lr, alpha, one_minus_alpha, eps):
             g = vals[j, c]
             x = v[r, c] * decay + one_minus_alpha * g * g
             v[r, c] = x
-            p[r, c] = p[r, c] - lr * g / (np.sqrt(x) + eps)
+            p[r, c] = p[r, c] - lr * g / (np.sqrt(x + eps_root) + eps)
     return True
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _dense_step(p, v, grad, last, t, neg_lr, alpha, one_minus_alpha, eps):
+def _dense_step(p, v, grad, last, t, neg_lr, alpha, one_minus_alpha, eps, eps_root):
     """All of (R, C) ``p``; a row left behind by earlier sparse steps first catches up its decay."""
     rows, cols = p.shape
     for r in range(rows):
@@ -88,7 +95,7 @@ def _dense_step(p, v, grad, last, t, neg_lr, alpha, one_minus_alpha, eps):
         g = grad[i]
         x = v[i] * alpha + one_minus_alpha * g * g
         v[i] = x
-        p[i] = p[i] + neg_lr * g / (np.sqrt(x) + eps)
+        p[i] = p[i] + neg_lr * g / (np.sqrt(x + eps_root) + eps)
 
 
 def _fusable(*tensors: torch.Tensor) -> bool:
@@ -120,16 +127,19 @@ def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> float:
 class LazyRMSprop(torch.optim.Optimizer):
     """``initial``: the starting squared-gradient average (torch: 0; TensorFlow 0.x: 1.0).
 
+    ``eps`` is added to the root, ``eps_root`` under it (TensorFlow's epsilon).
     ``fused=False``: every update with torch ops (the reference the kernels are tested against).
     """
 
     def __init__(self, params, lr: float = 1e-3, alpha: float = 0.99, eps: float = 1e-8, initial: float = 0.0,
-                 fused: bool = True):
+                 fused: bool = True, eps_root: float = 0.0):
         if lr <= 0:
             raise ValueError(f"lr must be > 0, got {lr}")
         if initial < 0:
             raise ValueError(f"initial must be >= 0, got {initial}")
-        super().__init__(params, {"lr": lr, "alpha": alpha, "eps": eps, "initial": initial})
+        if eps < 0 or eps_root < 0 or eps + eps_root <= 0:
+            raise ValueError(f"eps and eps_root must be >= 0 and not both 0, got {eps} and {eps_root}")
+        super().__init__(params, {"lr": lr, "alpha": alpha, "eps": eps, "initial": initial, "eps_root": eps_root})
         self.fused = fused
 
     def load_state_dict(self, state_dict) -> None:  # type: ignore[override]
@@ -146,8 +156,10 @@ class LazyRMSprop(torch.optim.Optimizer):
             raise ValueError("LazyRMSprop does not take a closure")
         for group in self.param_groups:
             lr, alpha, eps = group["lr"], group["alpha"], group["eps"]
+            eps_root = group.get("eps_root", 0.0)
             # the float32 scalars torch's ops would use (python floats are rounded to the tensor's dtype)
-            f32 = (np.float32(lr), np.float32(-lr), np.float32(alpha), np.float32(1 - alpha), np.float32(eps))
+            f32 = (np.float32(lr), np.float32(-lr), np.float32(alpha), np.float32(1 - alpha), np.float32(eps),
+                   np.float32(eps_root))
             for p in group["params"]:
                 g = p.grad
                 if g is None:
@@ -165,13 +177,13 @@ class LazyRMSprop(torch.optim.Optimizer):
                     if not (self.fused and self._sparse_fused(p, v, last, g, t, f32)):
                         g = g if g.is_coalesced() else g.coalesce()
                         if not (self.fused and self._sparse_fused(p, v, last, g, t, f32)):
-                            _sparse_step_torch(p, v, last, g._indices()[0], g._values(), t, lr, alpha, eps)
+                            _sparse_step_torch(p, v, last, g._indices()[0], g._values(), t, lr, alpha, eps, eps_root)
                 elif self.fused and _fusable(p, v, g) and last.is_contiguous():
                     n = p.shape[0]
                     _dense_step(p.detach().view(n, -1).numpy(), v.view(n, -1).numpy(), g.view(n, -1).numpy(), last.numpy(),
-                                t, f32[1], f32[2], f32[3], f32[4])
+                                t, f32[1], f32[2], f32[3], f32[4], f32[5])
                 else:
-                    _dense_step_torch(p, v, last, g, t, lr, alpha, eps)
+                    _dense_step_torch(p, v, last, g, t, lr, alpha, eps, eps_root)
         return None
 
     @staticmethod
@@ -182,36 +194,36 @@ class LazyRMSprop(torch.optim.Optimizer):
             return False
         n = p.shape[0]
         return _sparse_step(p.detach().view(n, -1).numpy(), v.view(n, -1).numpy(), last.numpy(), rows.numpy(),
-                            vals.view(vals.shape[0], -1).numpy(), t, f32[0], f32[2], f32[3], f32[4])
+                            vals.view(vals.shape[0], -1).numpy(), t, f32[0], f32[2], f32[3], f32[4], f32[5])
 
     def settle(self) -> None:
         """Apply every pending lazy decay (``square_avg`` then equals dense RMSProp's)."""
         for group in self.param_groups:
             for p in group["params"]:
                 state = self.state.get(p)
-                if not state or p.dim() == 0:
+                if not state:
                     continue
                 t = int(state["step"])
                 k = (t - state["last_step"]).to(state["square_avg"].dtype)
-                shape = (-1, *([1] * (p.dim() - 1)))
+                shape = (-1, *([1] * (p.dim() - 1))) if p.dim() else ()
                 state["square_avg"].mul_(torch.pow(torch.tensor(group["alpha"]), k).view(shape))
                 state["last_step"].fill_(t)
 
 
-def _sparse_step_torch(p, v, last, rows, vals, t, lr, alpha, eps) -> None:
+def _sparse_step_torch(p, v, last, rows, vals, t, lr, alpha, eps, eps_root) -> None:
     k = (t - last[rows]).to(v.dtype)
     decay = torch.pow(torch.tensor(alpha, dtype=v.dtype), k).view(-1, *([1] * (v.dim() - 1)))
     v_rows = v[rows].mul_(decay).addcmul_(vals, vals, value=1 - alpha)
     v[rows] = v_rows
-    p[rows] -= lr * vals / (v_rows.sqrt() + eps)
+    p[rows] -= lr * vals / ((v_rows + eps_root).sqrt() + eps)
     last[rows] = t
 
 
-def _dense_step_torch(p, v, last, g, t, lr, alpha, eps) -> None:
-    if p.dim():
-        k = (t - last).to(v.dtype)
-        if bool((k > 1).any()):  # catch up rows decayed lazily by earlier sparse steps
-            v.mul_(torch.pow(torch.tensor(alpha, dtype=v.dtype), k - 1).view(-1, *([1] * (v.dim() - 1))))
-        last.fill_(t)
+def _dense_step_torch(p, v, last, g, t, lr, alpha, eps, eps_root) -> None:
+    k = (t - last).to(v.dtype)
+    if bool((k > 1).any()):  # catch up rows decayed lazily (earlier sparse steps, untouched steps)
+        shape = (-1, *([1] * (v.dim() - 1))) if v.dim() else ()
+        v.mul_(torch.pow(torch.tensor(alpha, dtype=v.dtype), k - 1).view(shape))
+    last.fill_(t)
     v.mul_(alpha).addcmul_(g, g, value=1 - alpha)
-    p.addcdiv_(g, v.sqrt().add_(eps), value=-lr)
+    p.addcdiv_(g, v.add(eps_root).sqrt_().add_(eps), value=-lr)

@@ -19,7 +19,7 @@ Feature layout (``S`` = number of kind slots, 21 for the built-in file;
   and sets ``v² S + (bx * B + by) * S + kind`` to 1 when any of its cells holds ``kind``;
 * then the inventory, raw counts per slot (``S``);
 * then the facing one-hot (DOWN, UP, LEFT, RIGHT);
-* last, a constant 1.0.
+* last, a constant: 1.0, or the world file's ``[features] constant`` (the authors' world: 0).
 
 Kernel arguments are named tuples of arrays: :class:`CraftState` (the
 copies), :class:`Rules` (the world file's rules), :class:`Layout` (where
@@ -106,6 +106,7 @@ class Layout(NamedTuple):
     bcount: np.ndarray  # (W, H)
     pooled_base: int  # first pooled feature
     inventory_base: int  # first inventory feature (facing follows at + S, the constant at + S + 4)
+    constant: float  # the last feature's value (``[features] constant``)
 
 
 class DenseCache(NamedTuple):
@@ -193,7 +194,7 @@ def build_layout(w: FeatureWindows, width: int, height: int, border: int, num_sl
     blist, bcount = border_lists(w, width, height, border, num_slots)
     return Layout(woff, wfeat, wcount, pooled_table(w, width, height, num_slots),
                   border_words(w, width, height, border, num_slots), blist, bcount,
-                  pooled_base(w, num_slots), inventory_base(w, num_slots))
+                  pooled_base(w, num_slots), inventory_base(w, num_slots), float(w.constant))
 
 
 def border_words(w: FeatureWindows, width: int, height: int, border: int, num_slots: int) -> np.ndarray:
@@ -470,7 +471,7 @@ def goal_kernel(tasks, inv, task_goal, out):
 
 @nb.njit(cache=True, inline="always")
 def _emit(i, grid, gflat, px, py, facing, inv, woff, wfeat, wcount, pbase, bwords, pooled_base, inventory_base,
-          objx, objy, nobj, pooled, idx, val):
+          constant, objx, objy, nobj, pooled, idx, val):
     """Write copy i's nonzero features (increasing index) into idx/val; return their number.
 
     Writes are branch-free where possible: an entry is always written at
@@ -517,14 +518,14 @@ def _emit(i, grid, gflat, px, py, facing, inv, woff, wfeat, wcount, pbase, bword
     val[n] = 1.0
     n += 1
     idx[n] = base + s + 4
-    val[n] = 1.0
+    val[n] = constant
     n += 1
     return n
 
 
 @nb.njit(cache=True, inline="always")
 def _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase, bwords, pooled_base,
-            inventory_base, objx, objy, nobj, pooled, c_idx, c_val, c_n, c_key, c_stamp):
+            inventory_base, constant, objx, objy, nobj, pooled, c_idx, c_val, c_n, c_key, c_stamp):
     """Bring copy i's cached sparse features up to date; ``c_stamp[i]`` counts their changes.
 
     The cache is keyed by (px, py, facing, ver): a step that changes none of
@@ -540,7 +541,7 @@ def _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase
         return
     old = c_n[i]
     n = _emit(i, grid, gflat, px, py, facing, inv, woff, wfeat, wcount, pbase, bwords, pooled_base, inventory_base,
-              objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
+              constant, objx, objy, nobj, pooled[i], c_idx[i], c_val[i])
     for m in range(n, max(old, n + 1)):
         c_idx[i, m] = 0
         c_val[i, m] = 0.0
@@ -554,7 +555,7 @@ def _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase
 
 @batched
 def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, objx, objy, nobj, woff, wfeat, wcount, pbase,
-                 bwords, blist, bcount, pooled_base, inventory_base, d_idx, d_n, d_key):
+                 bwords, blist, bcount, pooled_base, inventory_base, constant, d_idx, d_n, d_key):
     """Dense features of copies ``rows`` into ``out``, written straight into the rows.
 
     ``mode``: ANY_BUFFER: ``out`` is any buffer: rows are
@@ -624,7 +625,7 @@ def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, objx, objy, no
         row[fbase + facing[i]] = 1.0
         n += 1
         lst[n] = fbase + 4
-        row[fbase + 4] = 1.0
+        row[fbase + 4] = constant
         n += 1
         if remember:
             d_n[i] = n
@@ -636,7 +637,8 @@ def dense_kernel(out, rows, mode, grid, px, py, facing, inv, ver, objx, objy, no
 
 @batched
 def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, objx, objy, nobj, woff, wfeat, wcount,
-                  pbase, bwords, blist, bcount, pooled_base, inventory_base, pooled, c_idx, c_val, c_n, c_key, c_stamp):
+                  pbase, bwords, blist, bcount, pooled_base, inventory_base, constant, pooled, c_idx, c_val, c_n, c_key,
+                  c_stamp):
     """Sparse features of copies ``rows``: the cached lists, padding included.
 
     Arguments after ``rows``: a :class:`CraftState`, a :class:`Layout` and a :class:`SparseCache`, splatted.
@@ -646,7 +648,7 @@ def active_kernel(indices, vals, counts, rows, grid, px, py, facing, inv, ver, o
     for j in nb.prange(rows.shape[0]):
         i = rows[j]
         _ensure(i, grid, gflat, px, py, facing, inv, ver, woff, wfeat, wcount, pbase, bwords, pooled_base,
-                inventory_base, objx, objy, nobj, pooled, c_idx, c_val, c_n, c_key, c_stamp)
+                inventory_base, constant, objx, objy, nobj, pooled, c_idx, c_val, c_n, c_key, c_stamp)
         counts[j] = c_n[i]
         for m in range(indices.shape[1]):
             indices[j, m] = c_idx[i, m]

@@ -10,6 +10,7 @@ the file and the key.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -32,12 +33,14 @@ class FeatureWindows(NamedTuple):
     """``[features]`` of a craft world file: window sides in cells (odd: centred on the agent).
 
     ``view``: the one-hot window; ``window``: the window max-pooled in
-    ``pool`` x ``pool`` blocks (``window`` a multiple of ``pool``).
+    ``pool`` x ``pool`` blocks (``window`` a multiple of ``pool``);
+    ``constant``: the value of the last feature (1.0; the authors' world has 0).
     """
 
     view: int
     window: int
     pool: int
+    constant: float = 1.0
 
     @property
     def blocks(self) -> int:
@@ -380,7 +383,10 @@ def _load_windows(data: dict[str, Any], path: Path, width: int, height: int) -> 
             raise WorldFileError(path, f"features.{key}", f"a window centred on the agent has an odd side, got {side}")
     if window % pool:
         raise WorldFileError(path, "features.pool", f"the pooled window ({window}) must be a multiple of pool, got {pool}")
-    return FeatureWindows(view, window, pool)
+    constant = table.get("constant", 1.0)
+    if isinstance(constant, bool) or not isinstance(constant, (int, float)) or not math.isfinite(constant):
+        raise WorldFileError(path, "features.constant", f"the last feature's value must be a finite number, got {constant!r}")
+    return FeatureWindows(view, window, pool, float(constant))
 
 
 def _load_task_goals(spec: WorldSpec, slots: dict[str, int], roles: dict[str, list[str]], tools: list[Tool],

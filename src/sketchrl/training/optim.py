@@ -14,9 +14,10 @@ dense update. The gradient-norm clip is applied in place
 (:func:`clip_grad_norm`) and handles sparse gradients.
 
 A parameter whose ``grad`` is None is skipped, its average kept (torch's
-behaviour; TensorFlow's dense update would decay it). The agents stack their
-modules and task critics into shared tensors, so every tensor has a gradient
-in every update and the lazy rows give TensorFlow's numbers.
+behaviour; TensorFlow's dense update would decay it). The modular, joint and
+independent agents stack their modules and task critics into shared tensors,
+so each of their tensors has a gradient in every update and the lazy rows
+give TensorFlow's numbers.
 
 For float32 parameters each parameter's update is one numba kernel working in
 place on the numpy views of ``p``, ``square_avg`` and ``last_step``: the float32

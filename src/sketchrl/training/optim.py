@@ -202,11 +202,11 @@ class LazyRMSprop(torch.optim.Optimizer):
         for group in self.param_groups:
             for p in group["params"]:
                 state = self.state.get(p)
-                if not state:
+                if not state or p.dim() == 0:
                     continue
                 t = int(state["step"])
                 k = (t - state["last_step"]).to(state["square_avg"].dtype)
-                shape = (-1, *([1] * (p.dim() - 1))) if p.dim() else ()
+                shape = (-1, *([1] * (p.dim() - 1)))
                 state["square_avg"].mul_(torch.pow(torch.tensor(group["alpha"]), k).view(shape))
                 state["last_step"].fill_(t)
 
@@ -221,10 +221,10 @@ def _sparse_step_torch(p, v, last, rows, vals, t, lr, alpha, eps, eps_root) -> N
 
 
 def _dense_step_torch(p, v, last, g, t, lr, alpha, eps, eps_root) -> None:
-    k = (t - last).to(v.dtype)
-    if bool((k > 1).any()):  # catch up rows decayed lazily (earlier sparse steps, untouched steps)
-        shape = (-1, *([1] * (v.dim() - 1))) if v.dim() else ()
-        v.mul_(torch.pow(torch.tensor(alpha, dtype=v.dtype), k - 1).view(shape))
-    last.fill_(t)
+    if p.dim():
+        k = (t - last).to(v.dtype)
+        if bool((k > 1).any()):  # catch up rows decayed lazily by earlier sparse steps
+            v.mul_(torch.pow(torch.tensor(alpha, dtype=v.dtype), k - 1).view(-1, *([1] * (v.dim() - 1))))
+        last.fill_(t)
     v.mul_(alpha).addcmul_(g, g, value=1 - alpha)
     p.addcdiv_(g, v.add(eps_root).sqrt_().add_(eps), value=-lr)

@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--fork", metavar="RUN",
                      help="a new run folder (--out) that continues RUN's last checkpoint (weights, optimiser, "
                           "curriculum, counters, metrics so far) under another --world-file: a change of reward "
-                          "or caps at a chosen point of training (fork.json records it)")
+                          "or caps at a chosen point of training (fork.json records it); the step-size schedule "
+                          "(--lr-decay-start, --lr-decay-end, --lr-final) may change with it")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -110,6 +110,9 @@ class TrainConfig:
     # --- learner
     gamma: float = _f(0.9, "discount of the Monte-Carlo returns")
     lr: float = _f(0.001, "RMSProp step size")
+    lr_decay_start: int = _f(0, "env steps (transitions) after which --lr starts a linear decay to --lr-final")
+    lr_decay_end: int = _f(0, "env steps (transitions) at which the linear decay reaches --lr-final, held after (0 = a constant --lr, the paper's); the on-policy learners (--update ac, ppo)")
+    lr_final: float = _f(0.0, "the step size the linear decay ends at (--lr-decay-end)")
     rmsprop_alpha: float = _f(0.9, "RMSProp decay of the squared-gradient average")
     rmsprop_eps: float = _f(1e-5, "RMSProp epsilon, added to sqrt(average) (1e-5: about TensorFlow's 1e-10 under the sqrt, as the authors ran it; exactly theirs: --rmsprop-eps 0 --rmsprop-eps-root 1e-10)")
     rmsprop_eps_root: float = _f(0.0, "RMSProp epsilon under the square root, sqrt(average + this) (TensorFlow's; the authors' 1e-10)")
@@ -193,6 +196,11 @@ class TrainConfig:
             need(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name,
                  "must be an integer >= 1")
         need(self.lr > 0, "lr", "must be > 0")
+        need(isinstance(self.lr_decay_start, int) and self.lr_decay_start >= 0, "lr_decay_start",
+             "must be an integer >= 0")
+        need(isinstance(self.lr_decay_end, int) and (self.lr_decay_end == 0 or self.lr_decay_end > self.lr_decay_start),
+             "lr_decay_end", f"must be 0 (no decay) or above --lr-decay-start ({self.lr_decay_start})")
+        need(0 <= self.lr_final <= self.lr, "lr_final", f"must be in [0, --lr] ([0, {self.lr}])")
         need(0 < self.gamma <= 1, "gamma", "must be in (0, 1]")
         need(0 <= self.rmsprop_alpha < 1, "rmsprop_alpha", "must be in [0, 1)")
         need(self.rmsprop_eps >= 0, "rmsprop_eps", "must be >= 0")
@@ -384,7 +392,7 @@ HELP_GROUPS: dict[str, tuple[str, ...]] = {
     "world": ("world", "world_file", "tasks", "max_steps", "max_subtask_steps", "num_envs", "sparse"),
     "agent and model": ("agent", "hidden", "stop_bias", "init", "critic", "critic_init", "joint_sketch_slots",
                         "init_from"),
-    "optimiser": ("update", "gamma", "lr", "rmsprop_alpha", "rmsprop_eps", "rmsprop_eps_root", "rmsprop_initial",
+    "optimiser": ("update", "gamma", "lr", "lr_decay_start", "lr_decay_end", "lr_final", "rmsprop_alpha", "rmsprop_eps", "rmsprop_eps_root", "rmsprop_initial",
                   "entropy_coef", "critic_coef", "grad_clip", "loss_scale", "batch_transitions", "gae_lambda", "ppo_epochs",
                   "ppo_minibatches", "ppo_clip", "sac_batch", "sac_replay", "sac_utd", "sac_start", "sac_tau",
                   "sac_stop_alpha"),

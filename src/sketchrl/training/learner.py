@@ -111,6 +111,21 @@ def gae(rewards, values, lengths, gamma, lam, advantages):
         start = end
 
 
+def scheduled_lr(config: TrainConfig, transitions: int) -> float:
+    """The step size after ``transitions`` env steps: ``--lr`` until ``--lr-decay-start``, then linear to
+    ``--lr-final`` at ``--lr-decay-end`` and held there (a constant ``--lr`` when ``--lr-decay-end`` is 0).
+
+    A function of the run's env-step counter alone, so a resumed or forked run gets the same step
+    sizes as one that never stopped.
+    """
+    start, end = config.lr_decay_start, config.lr_decay_end
+    if end == 0 or transitions <= start:
+        return config.lr
+    if transitions >= end:
+        return config.lr_final
+    return config.lr + (config.lr_final - config.lr) * (transitions - start) / (end - start)
+
+
 class Learner:
     """Owns the optimiser; :meth:`update` applies the configured rule to a batch."""
 
@@ -145,6 +160,12 @@ class Learner:
         #: called right before every optimiser step (the trainer's --overlap waits there for the
         #: sampler thread, which reads the weights the step writes)
         self.before_step: Callable[[], None] | None = None
+
+    def set_progress(self, transitions: int) -> None:
+        """Set the optimiser's step size for a run that has taken ``transitions`` env steps (:func:`scheduled_lr`)."""
+        lr = scheduled_lr(self.config, transitions)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
 
     def update(self, batch: Batch) -> dict[str, float]:
         """One update; returns per-transition mean losses and the pre-clip gradient norm."""

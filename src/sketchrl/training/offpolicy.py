@@ -278,6 +278,9 @@ LEARNERS: dict[str, type[_OffPolicyLearner]] = {
 def make_learner(agent: Agent, config: TrainConfig) -> Any:
     """The learner for ``agent``: its ``update_rule``'s off-policy learner, else SAC (``--update sac``) or the on-policy one."""
     rule = getattr(agent, "update_rule", "")
+    if config.lr_decay_end and (rule or config.update == "sac"):
+        raise ValueError(f"config: --lr-decay-end applies to the on-policy learners (--update ac, ppo), not to "
+                         f"agent {agent.name!r} learning by {rule or 'sac'}")
     if not rule:
         if config.update == "sac":
             from sketchrl.training.sac import SACLearner

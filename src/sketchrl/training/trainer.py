@@ -378,6 +378,8 @@ class Trainer:
 
     def _update_once(self, stats: RoundStats) -> None:
         """Sample a batch, update on it, and count its episodes."""
+        if self.config.lr_decay_end:
+            self.learner.set_progress(self.transitions)
         if self.config.overlap:
             batch, losses = self._update_overlapped(stats)
         else:
@@ -581,6 +583,11 @@ def resume(run_dir: Path | str, overrides: dict[str, Any] | None = None) -> Trai
     return trainer
 
 
+#: keys a fork may change beside --resume's and the world file: the step-size schedule, a change of
+#: training at a chosen point as the world file's is (a schedule is a function of the env steps, so
+#: one set at the fork starts from the source's counter)
+FORK_OVERRIDES = ("lr_decay_start", "lr_decay_end", "lr_final")
+
 #: what a fork copies from its source run (those present); rows of metrics beyond the checkpoint are dropped on start
 FORK_COPIES = (runs.CHECKPOINT, runs.METRICS, runs.LOG, runs.MACHINE)
 
@@ -595,10 +602,13 @@ def fork(source: Path | str, out: Path | str, world_file: str, overrides: dict[s
     point of training (for the cliff, ``failed_stop_reward`` once the ant
     walks), which ``--resume`` refuses by design (:func:`runs.check_world_unchanged`)
     and ``--init-from`` does only with a fresh optimiser and curriculum.
-    ``overrides``: the fields ``--resume`` may change. The world file must be
-    of the same world, with the run's tasks and feature layout.
+    ``overrides``: the fields ``--resume`` may change and :data:`FORK_OVERRIDES`
+    (the step-size schedule). The world file must be of the same world, with
+    the run's tasks and feature layout.
     """
     source, out = Path(source), Path(out)
+    overrides = dict(overrides or {})
+    schedule = {k: overrides.pop(k) for k in FORK_OVERRIDES if k in overrides}
     config = load_run_config(source, overrides)
     if config.trains_options:
         raise ValueError(f"--fork {source}: the options trainer (--oc-variant authors) cannot be forked")
@@ -607,7 +617,7 @@ def fork(source: Path | str, out: Path | str, world_file: str, overrides: dict[s
     if out.exists() and any(out.iterdir()):
         raise FileExistsError(f"{out}: the run folder exists and is not empty")
     before = config.world_file
-    config = dataclasses.replace(config, world_file=world_file).validate()
+    config = dataclasses.replace(config, world_file=world_file, **schedule).validate()
     out.mkdir(parents=True, exist_ok=True)
     try:
         for name in FORK_COPIES:
@@ -624,7 +634,7 @@ def fork(source: Path | str, out: Path | str, world_file: str, overrides: dict[s
         raise
     runs.write_world_copy(out, trainer.env.spec.path)
     runs.write_fork(out, {"source": str(source), "round": trainer.round, "episodes": trainer.episodes,
-                          "world_file_before": before, "world_file": world_file})
+                          "world_file_before": before, "world_file": world_file, **schedule})
     return trainer
 
 

@@ -82,5 +82,6 @@ def test_a_fork_may_start_a_decay_and_records_it(toy, tmp_path):  # noqa: F811
     # past the end the weights stop moving: lr_final 0
     before = [p.detach().clone() for p in decayed.agent.parameters()]
     again = resume(tmp_path / "decayed", {"episodes": 1200})
+    again.train()
     for p, q in zip(before, again.agent.parameters(), strict=True):
         assert torch.equal(p, q)

@@ -1,7 +1,7 @@
 """Cliff runs side by side at equal env steps: training completion and reward, a table and a PNG.
 
     .venv/bin/python benchmarks/cliff_compare.py RUN [RUN ...] [--marks 0.25 0.5 1 2] [--window 0.2] [--png out.png]
-    .venv/bin/python benchmarks/cliff_compare.py RUN --by-length [--marks ...]
+    .venv/bin/python benchmarks/cliff_compare.py RUN --by-length [--marks ...] [--png out.png]
 
 For each mark (millions of env steps) and run: the mean over the rounds whose
 cumulative env steps fall in ``(mark - window, mark]`` of the share of training
@@ -103,6 +103,13 @@ def main() -> None:
         print("wrote", plot_curves(panels, args.png, size=(11, 4.2)))
 
 
+def smoothed_curve(name: str, steps: np.ndarray, values: np.ndarray, window: float) -> Curve:
+    """The windowed mean of ``at_mark`` every half window (millions of env steps): a readable curve of noisy rounds."""
+    grid = np.arange(window, steps[-1] / 1e6 + 1e-9, window / 2)
+    means = [at_mark(steps, values, m * 1e6, window * 1e6) for m in grid]
+    return Curve(grid, np.array([np.nan if m is None else m for m in means]), label=name)
+
+
 def print_by_length(runs: list[Run], args: argparse.Namespace) -> None:
     columns = []
     for run in runs:
@@ -117,7 +124,13 @@ def print_by_length(runs: list[Run], args: argparse.Namespace) -> None:
         print(f"| {mark:g} | " + " | ".join("" if c is None or np.isnan(c) else f"{c:.2f}" for c in cells) + " |")
     print("\ncells: training completion over the drawn tasks of that sketch length, mean of the rounds in the window")
     print("reproduce: .venv/bin/python benchmarks/cliff_compare.py " + " ".join(map(str, args.runs)) + " --by-length"
-          + " --marks " + " ".join(f"{m:g}" for m in args.marks) + f" --window {args.window:g}")
+          + " --marks " + " ".join(f"{m:g}" for m in args.marks) + f" --window {args.window:g}"
+          + (f" --png {args.png}" if args.png else ""))
+    if args.png:
+        curves = [smoothed_curve(name, steps, values, args.window) for name, steps, values in columns]
+        panel = Panel(curves, xlabel="env steps (millions)",
+                      ylabel=f"training completion (mean over {args.window:g}M steps)", ylim=(0, 1))
+        print("wrote", plot_curves([panel], args.png, size=(7.5, 4.2)))
 
 
 if __name__ == "__main__":

@@ -34,3 +34,14 @@ def test_completion_by_length_averages_the_drawn_tasks_of_each_length():
     assert np.isnan(by[3][0]) and by[3][1] == pytest.approx(0.05)
     # the mark's window averages rows inside (mark - window, mark]
     assert module.at_mark(run.transitions(), by[1], 2000, 1500) == pytest.approx(0.775)
+
+
+def test_smoothed_curve_is_the_windowed_mean_every_half_window():
+    module = _module()
+    steps = np.array([0.5e6, 1.0e6, 1.5e6, 2.0e6])
+    values = np.array([0.2, 0.4, 0.6, 0.8])
+    curve = module.smoothed_curve("length 1", steps, values, window=1.0)
+    np.testing.assert_allclose(curve.x, [1.0, 1.5, 2.0])
+    # (0, 1M] holds 0.2 and 0.4; (0.5M, 1.5M] holds 0.4 and 0.6; (1M, 2M] holds 0.6 and 0.8
+    np.testing.assert_allclose(curve.y, [0.3, 0.5, 0.7])
+    assert curve.label == "length 1"

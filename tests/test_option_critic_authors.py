@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -163,3 +164,110 @@ def test_a_run_killed_between_checkpoints_resumes_from_the_last_one_exactly(tmp_
     assert resumed.round == 1
     resumed.train()
     assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "cut"))
+
+
+def test_a_per_task_q_step_is_each_tasks_own_step_on_its_own_batch():
+    from sketchrl.agents.controller import (
+        LinearQ,
+        PerTaskReplay,
+        QSettings,
+        q_step,
+        q_step_per_task,
+        sync_target,
+    )
+    g = torch.Generator().manual_seed(0)
+    f, tasks, choices, b = 6, 3, 4, 32
+
+    def sparse_rows() -> torch.Tensor:  # mostly zeros, as the craft features are
+        return torch.rand(b, f, generator=g) * (torch.rand(b, f, generator=g) < 0.4)
+
+    def batch(task: int) -> dict[str, torch.Tensor]:
+        return {"task": torch.full((b,), task), "features": sparse_rows(),
+                "choice": torch.randint(0, choices, (b,), generator=g), "reward": torch.rand(b, generator=g),
+                "next_features": sparse_rows(), "done": torch.rand(b, generator=g) < 0.3}
+
+    def fresh() -> tuple[LinearQ, LinearQ, torch.optim.Optimizer]:
+        q, target = LinearQ(tasks, f, choices, init="unit-scaling", seed=3), LinearQ(tasks, f, choices)
+        sync_target(q, target)
+        with torch.no_grad():
+            target.weight.mul_(0.5)  # a target that differs from the Q, so the max in the target matters
+        return q, target, torch.optim.RMSprop(q.parameters(), lr=0.01, alpha=0.9, eps=1e-5)
+
+    b0, b2 = batch(0), batch(2)
+    # the per-task step's input: each task's rows through its own replay
+    replay = PerTaskReplay(tasks, f, QSettings(replay=b, replay_good=1))
+    for rows in (b0, b2):
+        replay.push_episode({k: v.numpy() for k, v in rows.items()}, success=False)
+    stacked = replay.sample([0, 2], b, np.random.default_rng(0))
+
+    def dense(k: int, name: str) -> torch.Tensor:  # block k's states, decoded from their nonzeros
+        out = torch.zeros(b, f)
+        return out.scatter_add_(1, stacked[f"{name}index"][k], stacked[f"{name}value"][k])
+
+    joint, joint_target, joint_opt = fresh()
+    loss = q_step_per_task(joint, joint_target, joint_opt, torch.tensor([0, 2]), stacked, 0.8)
+    own_losses = []
+    for k, task in enumerate((0, 2)):
+        own, own_target, own_opt = fresh()  # the dense step of the shared controller, on the same rows
+        rows = {"task": stacked["task"][k], "features": dense(k, ""), "choice": stacked["choice"][k],
+                "reward": stacked["reward"][k], "next_features": dense(k, "next_"), "done": stacked["done"][k]}
+        assert (rows["task"] == task).all()
+        own_losses.append(q_step(own, own_target, own_opt, rows, 0.8))
+        cols = slice(task * choices, (task + 1) * choices)
+        torch.testing.assert_close(joint.weight[:, cols], own.weight[:, cols])
+        torch.testing.assert_close(joint.bias[cols], own.bias[cols])
+    assert loss == pytest.approx(sum(own_losses) / 2, rel=1e-5)
+    untouched = fresh()[0]
+    torch.testing.assert_close(joint.weight[:, choices:2 * choices], untouched.weight[:, choices:2 * choices])
+
+
+def test_a_rare_tasks_successes_stay_in_its_own_replay():
+    from sketchrl.agents.controller import DecisionReplay, PerTaskReplay, QSettings
+    settings = QSettings(replay=50, replay_good=10)
+
+    def episode(task: int, n: int = 2, width: int = 1) -> dict[str, np.ndarray]:
+        features = np.zeros((n, 5), np.float32)
+        features[:, :width] = task + 0.5
+        return {"task": np.full(n, task), "features": features, "choice": np.zeros(n, int),
+                "reward": np.ones(n, np.float32), "next_features": np.zeros((n, 5), np.float32),
+                "done": np.arange(n) == n - 1}
+
+    shared, per_task = DecisionReplay(5, settings), PerTaskReplay(2, 5, settings)
+    for replay in (shared, per_task):
+        replay.push_episode(episode(1, width=3), success=True)  # the rare task's one success, 3 nonzeros a row
+        for _ in range(40):
+            replay.push_episode(episode(0), success=True)  # the easy task's many
+    assert not (shared.good.task[: shared.good.size] == 1).any()  # pushed out of the shared replay
+    assert per_task.sizes(1) == (2, 2) and per_task.sizes(0) == (50, 10)
+    assert per_task.ready(warmup=3) == [0]  # task 1 holds 2 decisions, not yet 3
+    rows = per_task.sample([1, 0], 8, np.random.default_rng(0))
+    assert rows["index"].shape == (2, 8, 3)  # padded to the widest row
+    assert (rows["task"][0] == 1).all() and (rows["task"][1] == 0).all()  # each task draws from its own
+    dense = np.zeros((8, 5), np.float32)
+    np.put_along_axis(dense, rows["index"][0].numpy(), rows["value"][0].numpy(), axis=1)
+    np.testing.assert_array_equal(dense, episode(1, n=8, width=3)["features"])  # the sparse rows decode exactly
+    assert rows["value"][1, :, 1:].eq(0).all()  # task 0's rows: one nonzero, the rest padding
+    with pytest.raises(ValueError, match="one task"):
+        per_task.push_episode({**episode(0), "task": np.array([0, 1])}, success=False)
+
+
+def test_per_task_controller_steps_once_per_100_episodes_and_resumes_exactly(tmp_path):
+    cfg = dict(episodes=900, controller_replay="per-task")
+    whole = small(ad.options_trainer(config(**cfg), tmp_path / "whole"))
+    assert whole.per_task and json.loads((tmp_path / "whole" / ad.ADAPT_CONFIG).read_text())[
+        "controller"]["replay_scope"] == "per-task"
+    whole.settings = dataclasses.replace(whole.settings, warmup=20)
+    rows = whole.train()
+    assert whole.q_ticks == whole.episodes // 100 and whole.episodes_to_tick == whole.episodes % 100
+    assert whole.q_steps >= 1 and whole.q.weight.any()
+    assert rows[-1]["epsilon"] == pytest.approx(0.2 * (1 - whole.q_ticks / 2000))
+    part = small(ad.options_trainer(config(**{**cfg, "episodes": rows[0]["episodes"]}), tmp_path / "part"))
+    part.settings = whole.settings
+    part.train()
+    resumed = small(ad.options_trainer(config(**cfg), tmp_path / "part", resume=True))
+    resumed.settings = whole.settings
+    resumed.train()
+    assert stable(runs.read_metrics(tmp_path / "whole")) == stable(runs.read_metrics(tmp_path / "part"))
+    assert torch.equal(whole.q.weight, resumed.q.weight)
+    with pytest.raises(ValueError, match="--controller-replay"):
+        TrainConfig(world="craft", agent="modular", controller_replay="per-task").validate()

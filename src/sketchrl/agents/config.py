@@ -16,6 +16,8 @@ CRITIC_KINDS = ("state+task", "state", "task", "none", "mlp")
 CRITIC_INITS = ("zeros", "unit-scaling")
 #: the Q controller's initial weights: all zero, or the authors' unit-scaling draw (zero biases)
 Q_INITS = ("zeros", "unit-scaling")
+#: the Q controller's replay: one for every task, or one per task (the authors' per-task Q-learners)
+CONTROLLER_REPLAYS = ("shared", "per-task")
 #: initial weights of the discrete MLPs (:func:`sketchrl.agents.modular.init_bounds`)
 INITS = ("torch", "unit-scaling")
 #: option-critic: V_Omega(s) of the termination gradient's advantage (docs/baselines-options.md): the max over

@@ -19,6 +19,8 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sketchrl.agents.config import CONTROLLER_REPLAYS
+
     parser.allow_abbrev = False
     parser.add_argument("run", metavar="RUN", help="a trained run folder (usually trained with --hold-out)")
     parser.add_argument("--tasks", nargs="+", metavar="TASK", help="tasks to adapt to (default: the run's --hold-out tasks)")
@@ -37,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="controller iterations (one skill update + one Q step each) per round (default: 50)")
     parser.add_argument("--train-skills", type=_bool, default=True, metavar="BOOL",
                         help="keep training the skills (default: true)")
+    parser.add_argument("--controller-replay", choices=CONTROLLER_REPLAYS, default="shared",
+                        help="the controller's replay: shared by every task (one Q step per iteration), or per "
+                             "task as the authors' Q-learners (each task's own 50k + 5k decisions and Q step, "
+                             "once per 100 finished episodes) (default: shared)")
     parser.add_argument("--threads", type=int, default=1, help="torch / numba threads (default: 1)")
     parser.add_argument("--progress", type=_bool, default=True, metavar="BOOL", help="show a progress bar (default: true)")
     parser.add_argument("--tensorboard", type=_bool, default=True, metavar="BOOL", help="write tb/ (default: true)")
@@ -125,7 +131,9 @@ def run(args: argparse.Namespace) -> int:
             config = ad.AdaptConfig(source=str(args.run), tasks=list(tasks), seed=args.seed, num_envs=args.num_envs,
                                     batch_transitions=args.batch_transitions,
                                     iterations_per_round=args.iterations_per_round, train_skills=args.train_skills,
-                                    threads=args.threads, progress=args.progress, tensorboard=args.tensorboard)
+                                    threads=args.threads, progress=args.progress, tensorboard=args.tensorboard,
+                                    controller={**dataclasses.asdict(ad.QSettings()),
+                                                "replay_scope": args.controller_replay})
             if args.episodes is not None:
                 config.episodes = args.episodes
             trainer = ad.AdaptationTrainer(config, out)

@@ -59,10 +59,12 @@ from sketchrl.agents.controller import (
     TERMINATE,
     DecisionReplay,
     LinearQ,
+    PerTaskReplay,
     QSettings,
     choose,
     epsilon,
     q_step,
+    q_step_per_task,
     sync_target,
 )
 from sketchrl.rng import stream_seed
@@ -210,7 +212,8 @@ def fresh_options(config: TrainConfig, run_dir: Path | str) -> LoadedRun:
 def options_adapt_config(config: TrainConfig, run_dir: Path | str, task_names: list[str]) -> AdaptConfig:
     """The adaptation settings of an authors'-variant option-critic run: every training task, no sketch,
     the run's budget, seed and threads; tasks weighted by reward unless ``--curriculum none``/``length``."""
-    controller = {**dataclasses.asdict(QSettings()), "init": config.controller_init}
+    controller = {**dataclasses.asdict(QSettings()), "init": config.controller_init,
+                  "replay_scope": config.controller_replay}
     return AdaptConfig(source=str(run_dir), tasks=training_tasks(config, task_names), episodes=config.episodes,
                        seed=config.seed, threads=config.threads, tensorboard=config.tensorboard,
                        controller=controller,
@@ -297,7 +300,12 @@ class AdaptationTrainer:
         self.target_q = LinearQ(env.num_tasks, f, self.num_choices)
         sync_target(self.q, self.target_q)
         self.q_optimizer = torch.optim.RMSprop(self.q.parameters(), lr=self.settings.lr, alpha=0.9, eps=1e-5)
-        self.replay = DecisionReplay(f, self.settings)
+        self.per_task = self.settings.replay_scope == "per-task"
+        self.replay: DecisionReplay | PerTaskReplay = (PerTaskReplay(env.num_tasks, f, self.settings) if self.per_task
+                                                       else DecisionReplay(f, self.settings))
+        #: per-task: the authors' rollouts so far (one Q step of every ready task each) and the episodes since
+        #: the last; epsilon and the target sync count these ticks, as their learners count their iterations
+        self.q_ticks = self.episodes_to_tick = 0
         self.generator = torch.Generator().manual_seed(stream_seed(config.seed, 11))
         self.rng = np.random.default_rng(stream_seed(config.seed, 12))
         self.round = self.updates = self.episodes = self.transitions = self.q_steps = 0
@@ -363,7 +371,8 @@ class AdaptationTrainer:
                          "transitions": self.transitions, "wall_seconds": self.wall_seconds},
             "controller": {"q": self.q.state_dict(), "target": self.target_q.state_dict(),
                            "optimizer": self.q_optimizer.state_dict(), "replay": self.replay.state_dict(),
-                           "rng": json.dumps(self.rng.bit_generator.state), "q_steps": self.q_steps},
+                           "rng": json.dumps(self.rng.bit_generator.state), "q_steps": self.q_steps,
+                           "q_ticks": self.q_ticks, "episodes_to_tick": self.episodes_to_tick},
         }
 
     def _restore(self, state: dict[str, Any]) -> None:
@@ -382,6 +391,7 @@ class AdaptationTrainer:
         self.replay.load_state_dict(ctl["replay"])
         self.rng.bit_generator.state = json.loads(ctl["rng"])
         self.q_steps = int(ctl["q_steps"])
+        self.q_ticks, self.episodes_to_tick = int(ctl.get("q_ticks", 0)), int(ctl.get("episodes_to_tick", 0))
 
     @property
     def finished(self) -> bool:
@@ -421,7 +431,11 @@ class AdaptationTrainer:
             if self.config.train_skills:
                 for k, v in self.learner.update(batch).items():
                     sums[k] += v
-            if len(self.replay) >= self.settings.warmup:
+            if self.per_task:
+                loss, steps = self._per_task_steps(batch.num_episodes)
+                sums["q"] += loss
+                q_count += steps
+            elif len(self.replay) >= self.settings.warmup:
                 sample = self.replay.sample(self.settings.batch, self.rng)
                 sums["q"] += q_step(self.q, self.target_q, self.q_optimizer, sample, self.settings.discount)
                 self.q_steps += 1
@@ -452,7 +466,7 @@ class AdaptationTrainer:
             "losses": {**{k: sums[k] / n for k in LOSS_KEYS}, "q": sums["q"] / max(q_count, 1)},
             "grad_norm": sums["grad_norm"] / n,
             "timing": {"round": round(elapsed, 4)},
-            "epsilon": epsilon(self.updates, self.settings),
+            "epsilon": epsilon(self._clock(), self.settings),
         }
         self.curriculum.end_round(np.where(reward_n > 0, reward_sum / np.maximum(reward_n, 1), np.nan))
         self.logger.write(row)  # type: ignore[arg-type]
@@ -466,6 +480,30 @@ class AdaptationTrainer:
         if bar is not None:
             bar.set_postfix_str(f"round {self.round} reward {row['mean_reward']:.3f} eps {row['epsilon']:.2f}")
         return row
+
+    def _clock(self) -> int:
+        """What epsilon's schedule counts: iterations, or the per-task learners' ticks."""
+        return self.q_ticks if self.per_task else self.updates
+
+    def _per_task_steps(self, episodes: int) -> tuple[float, int]:
+        """The authors' cadence: after every ``step_episodes`` finished episodes, every task whose replay holds
+        ``warmup`` decisions takes one Q step on ``batch`` of its own; returns the summed loss and the steps."""
+        assert isinstance(self.replay, PerTaskReplay)
+        self.episodes_to_tick += episodes
+        total, steps = 0.0, 0
+        while self.episodes_to_tick >= self.settings.step_episodes:
+            self.episodes_to_tick -= self.settings.step_episodes
+            self.q_ticks += 1
+            ready = self.replay.ready(self.settings.warmup)
+            if ready:
+                sample = self.replay.sample(ready, self.settings.batch, self.rng)
+                total += q_step_per_task(self.q, self.target_q, self.q_optimizer, torch.tensor(ready), sample,
+                                         self.settings.discount)
+                self.q_steps += 1
+                steps += 1
+            if (self.q_ticks + 1) % self.settings.target_sync == 0:
+                sync_target(self.q, self.target_q)
+        return total, steps
 
     # --- sampling ---------------------------------------------------------------------
     @torch.no_grad()
@@ -522,7 +560,7 @@ class AdaptationTrainer:
             self.world.write_features(feats, rows)
             task = self.env.task[rows].astype(np.int64)
             q = self.q(torch.from_numpy(task), torch.from_numpy(feats))
-            eps = 0.0 if self._evaluating else epsilon(self.updates, self.settings)
+            eps = 0.0 if self._evaluating else epsilon(self._clock(), self.settings)
             choice = choose(q, self.first[rows], eps, self.generator)
             goal = self.world.goal_reached(self.env.task)
             ended: list[int] = []

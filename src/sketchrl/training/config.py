@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from sketchrl.agents.config import (
+    CONTROLLER_REPLAYS,
     CRITIC_INITS,
     CRITIC_KINDS,
     INITS,
@@ -98,6 +99,7 @@ class TrainConfig:
     options: int | None = _f(None, "option-critic: number of options K (default: 8 on craft, 4 on maze and others, the paper's)")
     oc_variant: str = _f("bacon-precup", "option-critic: bacon-precup (Bacon & Precup's intra-option policy and termination gradients) or authors (as Andreas et al. ran it, the 'Opt-Crit' curve of their Figure 4: K actor-critic options that end themselves with a learned STOP, chosen per task by a linear Q over the features plus 'terminate', trained from scratch on all tasks; docs/baselines-options.md)", choices=OC_VARIANTS)
     controller_init: str = _f("zeros", "option-critic --oc-variant authors: the controller Q's initial weights: zeros (ties broken at random: an untrained controller chooses uniformly) or unit-scaling (the authors' draw for their linear layers, zero biases; docs/baselines-options.md)", choices=Q_INITS)
+    controller_replay: str = _f("shared", "option-critic --oc-variant authors: the controller's replay and Q steps: shared (one replay of 50k + 5k successful decisions for every task, one Q step per iteration) or per-task (the authors' layout: each task its own 50k + 5k and its own 2000-decision Q step once per 100 finished episodes, epsilon and the target sync counted in those steps; docs/baselines-options.md)", choices=CONTROLLER_REPLAYS)
     oc_xi: float = _f(0.01, "option-critic: margin xi of the termination gradient (Bacon & Precup's 0.01; favours longer options)")
     oc_random_terminate: bool = _f(True, "option-critic: may epsilon's random choice over options be \"terminate\" (the episode-ending STOP)? false: the random draw picks an option, terminate stays open to the greedy choice (docs/baselines-options.md)")
     oc_baseline: str = _f("max", "option-critic: V(s) in the termination advantage Q(s, w) - V(s) + xi: max (the max over choices, as Bacon & Precup's code) or epsilon (its expectation under the epsilon-greedy policy over options, the V_Omega of their termination gradient theorem)", choices=OC_BASELINES)
@@ -256,6 +258,10 @@ class TrainConfig:
              "joint_sketch_slots", "must be an integer >= 1 (at least the world's symbols)")
         need(self.controller_init in Q_INITS, "controller_init", f"must be one of {', '.join(Q_INITS)}")
         need(self.controller_init == "zeros" or self.trains_options, "controller_init",
+             "is a setting of --agent option-critic --oc-variant authors (its Q controller)")
+        need(self.controller_replay in CONTROLLER_REPLAYS, "controller_replay",
+             f"must be one of {', '.join(CONTROLLER_REPLAYS)}")
+        need(self.controller_replay == "shared" or self.trains_options, "controller_replay",
              "is a setting of --agent option-critic --oc-variant authors (its Q controller)")
         need(self.oc_variant in OC_VARIANTS, "oc_variant", f"must be one of {', '.join(OC_VARIANTS)}")
         need(self.oc_variant == "bacon-precup" or self.agent == "option-critic", "oc_variant",

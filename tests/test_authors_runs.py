@@ -70,10 +70,13 @@ def test_option_critic_as_the_authors_ran_it_joins_figure_4_and_table_1_under_it
     bacon = write_run(tmp_path, "craft-option-critic", "craft", "option-critic", {"make plank": 0.1},
                       curriculum="weight")
     theirs = write_run(tmp_path, "craft-option-critic-authors", "craft", "option-critic", {"make plank": 0.6},
-                       curriculum="weight", oc_variant="authors")
-    runs = [load_run(p) for p in (modular, bacon, theirs)]
-    assert agent_label(runs[2]) == "Option-critic, as the authors ran it" and agent_label(runs[1]) == "Option-critic"
+                       curriculum="weight", oc_variant="authors", controller_replay="per-task")
+    shared = write_run(tmp_path, "craft-option-critic-authors-shared", "craft", "option-critic",
+                       {"make plank": 0.5}, curriculum="weight", oc_variant="authors")
+    runs = [load_run(p) for p in (modular, bacon, theirs, shared)]
+    assert agent_label(runs[2]) == "Option-critic, as the authors ran it, per-task Q-learners"
+    assert agent_label(runs[3]) == "Option-critic, as the authors ran it" and agent_label(runs[1]) == "Option-critic"
     assert [r.name for r in comparison_groups(runs, "craft")[""]] == [r.name for r in runs]  # one Figure 4a
     full, _, settings = table1_runs(runs, "option-critic")
-    assert [r.name for r in full] == ["craft-option-critic-authors"] and settings == "authors'"
+    assert [r.name for r in full] == ["craft-option-critic-authors"] and settings == "authors'"  # theirs: per task
     assert "| Option-critic, authors' settings | 0.600 (1 seed) | 0.47 |" in table1(runs)

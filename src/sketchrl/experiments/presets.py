@@ -98,8 +98,9 @@ AUTHORS_SETTINGS: Mapping[str, Mapping[str, str]] = {
               "advance_weights": "uniform"},
     "independent": {"sampler": "episodes", "num_envs": "100", "forced_stop": "authors",
                     "critic_init": "unit-scaling"},
-    # their "Opt-Crit": fresh options under the Q controller, every task weighted (docs/baselines-options.md)
-    "option-critic": {"oc_variant": "authors", "curriculum": "weight"},
+    # their "Opt-Crit": fresh options under one Q-learner per task, every task weighted
+    # (docs/baselines-options.md, "As the authors ran it")
+    "option-critic": {"oc_variant": "authors", "curriculum": "weight", "controller_replay": "per-task"},
 }
 
 #: the baselines as the authors ran them (their run tables: craft_joint-feat-plan, craft_indep,

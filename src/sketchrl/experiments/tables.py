@@ -221,7 +221,8 @@ def seed_spread_table(groups: Mapping[str, Sequence[Run]], label: str = "setting
 
 #: settings that name a different algorithm of the same ``--agent`` rather than a variant of its settings:
 #: (key, value) -> the suffix of the agent's label
-AGENT_VARIANTS: Mapping[tuple[str, str], str] = {("oc_variant", "authors"): "as the authors ran it"}
+AGENT_VARIANTS: Mapping[tuple[str, str], str] = {("oc_variant", "authors"): "as the authors ran it",
+                                                  ("controller_replay", "per-task"): "per-task Q-learners"}
 
 
 def agent_label(run: Run) -> str:

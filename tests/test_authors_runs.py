@@ -80,3 +80,16 @@ def test_option_critic_as_the_authors_ran_it_joins_figure_4_and_table_1_under_it
     full, _, settings = table1_runs(runs, "option-critic")
     assert [r.name for r in full] == ["craft-option-critic-authors"] and settings == "authors'"  # theirs: per task
     assert "| Option-critic, authors' settings | 0.600 (1 seed) | 0.47 |" in table1(runs)
+
+
+def test_the_authors_option_critic_reports_its_last_full_adaptation_round(tmp_path):
+    import json
+    path = write_run(tmp_path, "craft-option-critic-authors", "craft", "option-critic", {"make plank": 0.6},
+                     curriculum="weight", oc_variant="authors", updates_per_round=500)
+    rows = [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
+    for k, row in enumerate(rows):  # the adaptation trainer's rounds: 50 iterations, the budget cuts the last
+        row["updates"] = 50 * (k + 1) if k < len(rows) - 1 else 50 * k + 1
+    rows[-1]["mean_reward"] = 0.0  # the cut round: a handful of episodes
+    (path / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    run = load_run(path)
+    assert run.final_index == len(rows) - 2 and run.final_mean_reward == rows[-2]["mean_reward"] > 0

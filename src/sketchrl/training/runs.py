@@ -802,8 +802,12 @@ class Run:
 
     @property
     def final_index(self) -> int:
-        """Index of the row the "final" numbers come from: the last full round (:func:`last_full_round`)."""
-        upr = self._get("updates_per_round")
+        """Index of the row the "final" numbers come from: the last full round (:func:`last_full_round`).
+
+        Option-critic as the authors ran it is trained in the adaptation trainer's rounds, not in
+        ``updates_per_round`` updates: its full round is its most common (largest) step.
+        """
+        upr = None if self._get("oc_variant") == "authors" else self._get("updates_per_round")
         return last_full_round(self.metrics, int(upr) if _is_int(upr) else None)
 
     @property

@@ -291,8 +291,8 @@ class _SparseRing:
 
     FIELDS = ("task", "choice", "reward", "done", "index", "value", "next_index", "next_value")
 
-    def __init__(self, capacity: int, feature_size: int):
-        self.capacity, self.feature_size = capacity, feature_size
+    def __init__(self, capacity: int):
+        self.capacity = capacity
         self.task = np.zeros(capacity, np.int64)
         self.choice = np.zeros(capacity, np.int64)
         self.reward = np.zeros(capacity, np.float32)
@@ -355,7 +355,7 @@ class PerTaskReplay:
     (:class:`_SparseRing`), for :func:`q_step_per_task`."""
 
     def __init__(self, num_tasks: int, feature_size: int, settings: QSettings = QSettings()):
-        self.rings = [(_SparseRing(settings.replay, feature_size), _SparseRing(settings.replay_good, feature_size))
+        self.rings = [(_SparseRing(settings.replay), _SparseRing(settings.replay_good))
                       for _ in range(num_tasks)]
 
     def __len__(self) -> int:
@@ -383,29 +383,24 @@ class PerTaskReplay:
     def sample(self, tasks: list[int], n: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
         """``n`` decisions from each task's own replay, drawn uniformly with replacement from its two rings
         concatenated, stacked (len(tasks), n, ...) in the given order; states as ``index`` / ``value``."""
+        width = max(ring.width for t in tasks for ring in self.rings[t])  # rings may be padded differently
         parts = []
         for t in tasks:
             every, good = self.rings[t]
             pick = rng.integers(0, every.size + good.size, size=n)
             in_all = pick < every.size
-            width = max(every.width, good.width)
             part = {}
             for k in _SparseRing.FIELDS:
                 a, g = getattr(every, k), getattr(good, k)
                 if a.ndim == 1:
                     rows = np.where(in_all, a[np.where(in_all, pick, 0)], g[np.where(in_all, 0, pick - every.size)])
-                else:  # the two rings may be padded to different widths
+                else:
                     rows = np.zeros((n, width), a.dtype)
                     rows[in_all, : a.shape[1]] = a[pick[in_all]]
                     rows[~in_all, : g.shape[1]] = g[pick[~in_all] - every.size]
                 part[k] = rows
             parts.append(part)
-        width = max(p["index"].shape[1] for p in parts)
-        out = {}
-        for k in _SparseRing.FIELDS:
-            blocks = [p[k] if p[k].ndim == 1 or p[k].shape[1] == width
-                      else np.pad(p[k], ((0, 0), (0, width - p[k].shape[1]))) for p in parts]
-            out[k] = torch.from_numpy(np.stack(blocks))
+        out = {k: torch.from_numpy(np.stack([p[k] for p in parts])) for k in _SparseRing.FIELDS}
         out["index"], out["next_index"] = out["index"].long(), out["next_index"].long()
         return out
 

@@ -136,7 +136,7 @@ def test_held_out_tasks_are_adapted_to_with_the_trained_options(tmp_path, capsys
     run = tmp_path / "run"
     assert main(["train", "--world", "craft", "--agent", "option-critic", "--oc-variant", "authors",
                  "--tasks", *TASKS, "make cloth", "--hold-out", "make cloth", "--episodes", "300", "--num-envs", "16",
-                 "--progress", "off", "--tensorboard", "false", "--out", str(run)]) == 0
+                 "--controller-replay", "per-task", "--progress", "off", "--tensorboard", "false", "--out", str(run)]) == 0
     assert json.loads((run / "adapt.json").read_text())["tasks"] == TASKS  # never trains the held-out task
     trained = torch.load(run / "checkpoint.pt", weights_only=False)["agent"]
     assert main(["adapt", str(run), "--episodes", "300", "--num-envs", "16", "--progress", "false",
@@ -144,11 +144,15 @@ def test_held_out_tasks_are_adapted_to_with_the_trained_options(tmp_path, capsys
     assert "8 skills + terminate" in capsys.readouterr().out
     adapt = json.loads((run / "adapt" / "adapt.json").read_text())
     assert adapt["tasks"] == ["make cloth"] and adapt["source"] == str(run)
+    assert adapt["controller"]["replay_scope"] == "per-task"  # the run's own controller layout, unasked
     first = json.loads((run / "adapt" / "metrics.jsonl").read_text().splitlines()[0])
     assert set(first["task_reward"]) == {"make cloth"}
     loaded = ad.load_source(run)  # the options it sequences are the run's trained ones
     for name, value in trained.items():
         assert torch.equal(loaded.agent.state_dict()[name], value)
+    assert main(["adapt", str(run), "--episodes", "50", "--num-envs", "16", "--controller-replay", "shared",
+                 "--out", str(tmp_path / "shared"), "--progress", "false", "--tensorboard", "false"]) == 0
+    assert json.loads((tmp_path / "shared" / "adapt.json").read_text())["controller"]["replay_scope"] == "shared"
 
 
 def test_a_run_killed_between_checkpoints_resumes_from_the_last_one_exactly(tmp_path):

@@ -39,10 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="controller iterations (one skill update + one Q step each) per round (default: 50)")
     parser.add_argument("--train-skills", type=_bool, default=True, metavar="BOOL",
                         help="keep training the skills (default: true)")
-    parser.add_argument("--controller-replay", choices=CONTROLLER_REPLAYS, default="shared",
+    parser.add_argument("--controller-replay", choices=CONTROLLER_REPLAYS, default=None,
                         help="the controller's replay: shared by every task (one Q step per iteration), or per "
                              "task as the authors' Q-learners (each task's own 50k + 5k decisions and Q step, "
-                             "once per 100 finished episodes) (default: shared)")
+                             "once per 100 finished episodes) (default: the run's own, shared for a run "
+                             "without a controller)")
     parser.add_argument("--threads", type=int, default=1, help="torch / numba threads (default: 1)")
     parser.add_argument("--progress", type=_bool, default=True, metavar="BOOL", help="show a progress bar (default: true)")
     parser.add_argument("--tensorboard", type=_bool, default=True, metavar="BOOL", help="write tb/ (default: true)")
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
                                     iterations_per_round=args.iterations_per_round, train_skills=args.train_skills,
                                     threads=args.threads, progress=args.progress, tensorboard=args.tensorboard,
                                     controller={**dataclasses.asdict(ad.QSettings()),
-                                                "replay_scope": args.controller_replay})
+                                                "replay_scope": args.controller_replay or source.controller_replay})
             if args.episodes is not None:
                 config.episodes = args.episodes
             trainer = ad.AdaptationTrainer(config, out)

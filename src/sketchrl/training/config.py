@@ -80,6 +80,12 @@ def _f(default: Any, help: str, **kw: Any) -> Any:
     return field(default=default, metadata={"help": help, **kw})
 
 
+def trains_options(agent: str, oc_variant: str) -> bool:
+    """Whether a run of ``agent`` / ``oc_variant`` is trained by the adaptation trainer (option-critic as the
+    authors ran it), whose rounds are its iterations, not ``updates_per_round`` updates."""
+    return agent == "option-critic" and oc_variant == "authors"
+
+
 @dataclass
 class TrainConfig:
     """Everything a training run depends on (written to the run's ``config.json``)."""
@@ -320,7 +326,7 @@ class TrainConfig:
     def trains_options(self) -> bool:
         """Whether the run is option-critic as the authors ran it, trained by the adaptation trainer
         (``sketchrl.training.adaptation.options_trainer``) rather than the shared one."""
-        return self.agent == "option-critic" and self.oc_variant == "authors"
+        return trains_options(self.agent, self.oc_variant)
 
     def agent_config(self) -> AgentConfig:
         """The agent's settings taken from this config."""

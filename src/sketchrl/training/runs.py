@@ -83,7 +83,7 @@ from typing import Any, TypedDict, get_type_hints
 
 import numpy as np
 
-from sketchrl.training.config import SETTINGS_PRESETS, TrainConfig
+from sketchrl.training.config import SETTINGS_PRESETS, TrainConfig, trains_options
 
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
@@ -802,12 +802,10 @@ class Run:
 
     @property
     def final_index(self) -> int:
-        """Index of the row the "final" numbers come from: the last full round (:func:`last_full_round`).
-
-        Option-critic as the authors ran it is trained in the adaptation trainer's rounds, not in
-        ``updates_per_round`` updates: its full round is its most common (largest) step.
-        """
-        upr = None if self._get("oc_variant") == "authors" else self._get("updates_per_round")
+        """Index of the row the "final" numbers come from: the last full round (:func:`last_full_round`;
+        a run of the adaptation trainer, :func:`~sketchrl.training.config.trains_options`: its largest step)."""
+        adapted = trains_options(str(self._get("agent", "")), str(self._get("oc_variant", "")))
+        upr = None if adapted else self._get("updates_per_round")
         return last_full_round(self.metrics, int(upr) if _is_int(upr) else None)
 
     @property
